@@ -1,0 +1,79 @@
+"""Parameter checks shared by every component.
+
+Every check raises :class:`ParameterError` (a ``ValueError``) whose message names the
+field, the constraint and the value received, e.g. ``K2[1] must be > 0, got -1.0``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+
+class ParameterError(ValueError):
+    """A parameter violates its documented constraint."""
+
+
+def joint_vector(name: str, value, n: int | None = None) -> tuple[float, ...]:
+    """Return ``value`` as a tuple of finite floats of length ``n``.
+
+    A scalar broadcasts to ``n`` joints (``n`` must then be given).
+    """
+    if np.isscalar(value):
+        if n is None:
+            raise ParameterError(f"{name} must be a list with one value per joint, got {value!r}")
+        values = [value] * n
+    elif isinstance(value, Sequence | np.ndarray):
+        values = list(np.asarray(value, dtype=object).ravel())
+        if n is not None and len(values) != n:
+            raise ParameterError(f"{name} must have {n} entries (one per joint), got {len(values)}: {value!r}")
+        if len(values) == 0:
+            raise ParameterError(f"{name} must not be empty")
+    else:
+        raise ParameterError(f"{name} must be a number or a list of numbers, got {value!r}")
+    out = []
+    for i, v in enumerate(values):
+        if isinstance(v, bool) or not isinstance(v, int | float | np.integer | np.floating):
+            raise ParameterError(f"{name}[{i}] must be a number, got {v!r}")
+        f = float(v)
+        if not math.isfinite(f):
+            raise ParameterError(f"{name}[{i}] must be finite, got {f!r}")
+        out.append(f)
+    return tuple(out)
+
+
+def scalar(name: str, value) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+        raise ParameterError(f"{name} must be a number, got {value!r}")
+    f = float(value)
+    if not math.isfinite(f):
+        raise ParameterError(f"{name} must be finite, got {f!r}")
+    return f
+
+
+def positive(name: str, value: float) -> float:
+    value = scalar(name, value)
+    if not value > 0:
+        raise ParameterError(f"{name} must be > 0, got {value!r}")
+    return value
+
+
+def nonnegative(name: str, value: float) -> float:
+    value = scalar(name, value)
+    if not value >= 0:
+        raise ParameterError(f"{name} must be >= 0, got {value!r}")
+    return value
+
+
+def all_positive(name: str, values: Sequence[float]) -> None:
+    for i, v in enumerate(values):
+        if not v > 0:
+            raise ParameterError(f"{name}[{i}] must be > 0, got {v!r}")
+
+
+def all_in_open(name: str, values: Sequence[float], lo: float, hi: float, what: str) -> None:
+    for i, v in enumerate(values):
+        if not lo < v < hi:
+            raise ParameterError(f"{name}[{i}] must satisfy {what}, got {v!r}")

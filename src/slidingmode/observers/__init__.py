@@ -1,0 +1,5 @@
+"""Disturbance observers; any controller can be combined with any observer."""
+
+from slidingmode.observers.ndob import NDOB, NoObserver
+
+__all__ = ["NDOB", "NoObserver"]

@@ -1,0 +1,84 @@
+"""Compose component kernels into one compiled closed loop that numba caches on disk.
+
+The loop's source is generated as a module file whose name is a hash of everything its
+machine code depends on: the kernels it imports, the sizes, the source of every file of this
+package and the numba version. numba's own cache checks only the caller's file, so a kernel
+edited in another file would otherwise be served stale; with the hash, an edit anywhere in the
+package gives a new file and a recompile, and an unchanged package hits the cache in every
+process (``shared/specs/engine.md`` lists the alternatives that do not).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import os
+import sys
+import tempfile
+import threading
+from functools import cache
+from pathlib import Path
+
+import numba
+
+from slidingmode.simulation import _template
+
+_LOCK = threading.Lock()
+_LOADED: dict[str, object] = {}
+
+
+def cache_dir() -> Path:
+    """Where generated loops and their numba cache live (``$SLIDINGMODE_CACHE_DIR`` or
+    ``~/.cache/slidingmode``)."""
+    env = os.environ.get("SLIDINGMODE_CACHE_DIR")
+    base = Path(env) if env else Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "slidingmode"
+    return base / f"numba-{numba.__version__}-py{sys.version_info.major}{sys.version_info.minor}"
+
+
+@cache
+def package_digest() -> str:
+    """SHA-256 over the source of every module of this package."""
+    root = Path(__file__).resolve().parents[1]
+    h = hashlib.sha256()
+    for path in sorted(root.rglob("*.py")):
+        h.update(str(path.relative_to(root)).encode())
+        h.update(path.read_bytes())
+    return h.hexdigest()
+
+
+def _ref(kernel) -> tuple[str, str]:
+    func = getattr(kernel, "py_func", kernel)
+    return func.__module__, func.__qualname__
+
+
+def loop_source(kernels: dict[str, object], n: int, nz: int, nc: int, ws: int) -> tuple[str, str]:
+    """Return ``(key, source)`` of the loop for these kernels and sizes."""
+    refs = {alias: _ref(k) for alias, k in sorted(kernels.items())}
+    imports = "\n".join(f"from {mod} import {name} as {alias}" for alias, (mod, name) in refs.items())
+    spec = repr((refs, n, nz, nc, ws, package_digest(), numba.__version__, _template.HEADER, _template.BODY))
+    key = hashlib.sha256(spec.encode()).hexdigest()[:24]
+    src = _template.HEADER.format(key=key, imports=imports, n=n, nz=nz, nc=nc, ws=ws) + _template.BODY
+    return key, src
+
+
+def compiled_loop(kernels: dict[str, object], n: int, nz: int, nc: int, ws: int):
+    """The ``run`` dispatcher of the generated loop module (written once, atomically)."""
+    key, src = loop_source(kernels, n, nz, nc, ws)
+    with _LOCK:
+        if key in _LOADED:
+            return _LOADED[key]
+        d = cache_dir()
+        d.mkdir(parents=True, exist_ok=True)
+        path = d / f"loop_{key}.py"
+        if not path.exists() or path.read_text() != src:
+            fd, tmp = tempfile.mkstemp(dir=d, suffix=".tmp")
+            with os.fdopen(fd, "w") as f:
+                f.write(src)
+            os.replace(tmp, path)
+        modname = f"slidingmode_generated_loop_{key}"
+        spec = importlib.util.spec_from_file_location(modname, path)
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[modname] = module
+        spec.loader.exec_module(module)
+        _LOADED[key] = module.run
+        return module.run
