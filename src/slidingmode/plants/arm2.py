@@ -12,7 +12,7 @@ from dataclasses import dataclass, fields, replace
 import numpy as np
 from numba import njit
 
-from slidingmode._validate import positive, scalar
+from slidingmode._validate import ParameterError, positive, scalar
 
 
 @njit(inline="always", cache=True)
@@ -91,7 +91,8 @@ class TwoLinkArm:
     def with_params(self, **changes) -> TwoLinkArm:
         unknown = set(changes) - {f.name for f in fields(self)}
         if unknown:
-            raise ValueError(f"unknown parameter(s) of TwoLinkArm: {sorted(unknown)}; known: {[f.name for f in fields(self)]}")
+            known = [f.name for f in fields(self)]
+            raise ParameterError(f"unknown parameter(s) of TwoLinkArm: {sorted(unknown)}; known: {known}")
         return replace(self, **changes)
 
     # Python-level evaluation shares the compiled kernel (one implementation of eq 47).

@@ -1,0 +1,56 @@
+"""Command line: ``slidingmode reproduce|run|scenario show``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+from slidingmode._validate import ParameterError
+from slidingmode.scenario import BUILTIN, dump_toml, load_scenario
+from slidingmode.simulation import SimulationDivergedError
+
+
+def _run(source: str, out: str, figures: bool, controllers: list[str] | None) -> int:
+    from slidingmode.experiment import format_table, run_scenario, table1_rows, write_outputs
+
+    t0 = time.perf_counter()
+    sc = load_scenario(source)
+    run = run_scenario(sc, controllers)
+    paths = write_outputs(run, out, figures=figures)
+    print(format_table(table1_rows(run)))
+    print(f"\nwrote {len(paths)} files to {out} in {time.perf_counter() - t0:.1f} s")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="slidingmode", description=__doc__)
+    sub = p.add_subparsers(dest="cmd", required=True)
+    rp = sub.add_parser("reproduce", help="run a built-in scenario and write table, metrics, trajectories, figures")
+    rp.add_argument("scenario", choices=BUILTIN)
+    rp.add_argument("--out", required=True)
+    rp.add_argument("--no-figures", action="store_true")
+    rp.add_argument("--controller", action="append", help="run only this controller id (repeatable)")
+    rn = sub.add_parser("run", help="run a scenario TOML file (see `slidingmode scenario show sun2022`)")
+    rn.add_argument("file")
+    rn.add_argument("--out", required=True)
+    rn.add_argument("--no-figures", action="store_true")
+    rn.add_argument("--controller", action="append")
+    sp = sub.add_parser("scenario", help="inspect built-in scenarios")
+    ssub = sp.add_subparsers(dest="scmd", required=True)
+    sh = ssub.add_parser("show", help="print the fully resolved TOML of a scenario")
+    sh.add_argument("scenario")
+    args = p.parse_args(argv)
+    try:
+        if args.cmd == "scenario":
+            sys.stdout.write(dump_toml(load_scenario(args.scenario)))
+            return 0
+        source = args.scenario if args.cmd == "reproduce" else args.file
+        return _run(source, args.out, not args.no_figures, args.controller)
+    except (ParameterError, SimulationDivergedError) as exc:
+        print(f"slidingmode: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,170 @@
+"""Run a scenario's controllers and write the reproduction outputs.
+
+``run_scenario`` simulates; ``write_outputs`` writes what the CLI promises (table, metrics,
+resolved scenario, trajectories, figures) from the results alone, without re-running.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from slidingmode import metrics as mt
+from slidingmode.io import atomic_path, write_text
+from slidingmode.scenario import Scenario, dump_toml, scenario_to_dict
+from slidingmode.simulation import SimulationResult, simulate
+
+
+@dataclass
+class ScenarioRun:
+    scenario: Scenario
+    results: dict[str, SimulationResult]
+
+    def metrics(self) -> dict[str, dict]:
+        m = self.scenario.metrics
+        return {cid: mt.all_metrics(r, m.after, m.convergence_tol, m.reaching_tol) for cid, r in self.results.items()}
+
+
+def run_scenario(sc: Scenario, controllers: list[str] | None = None) -> ScenarioRun:
+    """Simulate every controller of ``sc`` (or those listed) on the scenario's true plant."""
+    specs = sc.controllers if controllers is None else [sc.controller(c) for c in controllers]
+    config = scenario_to_dict(sc)
+    results = {}
+    for spec in specs:
+        r = simulate(sc.plant, sc.nominal, spec.controller, sc.reference, q0=sc.q0, qd0=sc.qd0,
+                     horizon=sc.horizon, observer=spec.observer, options=sc.options)
+        r.config = {"scenario": config, "controller": spec.id, "label": spec.label}
+        results[spec.id] = r
+    return ScenarioRun(sc, results)
+
+
+def _fmt(x) -> str:
+    return "" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.6g}"
+
+
+def table1_rows(run: ScenarioRun) -> list[dict]:
+    rows = []
+    allm = run.metrics()
+    for spec in run.scenario.controllers:
+        if spec.id not in run.results:
+            continue
+        m = allm[spec.id]
+        for j in range(run.results[spec.id].n_joints):
+            rows.append({
+                "controller": spec.id, "label": spec.label, "joint": j + 1,
+                "iae": float(m["iae"][j]), "itae": float(m["itae"][j]),
+                "paper_iae": spec.paper_iae[j] if spec.paper_iae else None,
+                "paper_itae": spec.paper_itae[j] if spec.paper_itae else None,
+            })
+    return rows
+
+
+def _csv(rows: list[dict], columns: list[str]) -> str:
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(columns)
+    for r in rows:
+        w.writerow([r[c] if isinstance(r[c], str | int) else _fmt(r[c]) for c in columns])
+    return buf.getvalue()
+
+
+def metrics_rows(run: ScenarioRun) -> list[dict]:
+    rows = []
+    for cid, m in run.metrics().items():
+        n = run.results[cid].n_joints
+        for j in range(n):
+            row = {"controller": cid, "joint": j + 1}
+            for k in mt.PER_JOINT:
+                row[k] = float(m[k][j])
+            for k in mt.SCALAR:
+                row[k] = float(m[k])
+            rows.append(row)
+    return rows
+
+
+def format_table(rows: list[dict]) -> str:
+    """Table 1 as text, with the paper's numbers and the percent difference."""
+    lines = [f"{'controller':<16}{'joint':>6}{'IAE':>10}{'paper':>9}{'diff':>8}{'ITAE':>10}{'paper':>9}{'diff':>8}"]
+
+    def pct(a, b):
+        return f"{100 * (a - b) / b:+.1f}%" if b else ""
+
+    for r in rows:
+        pi, pt = r["paper_iae"], r["paper_itae"]
+        lines.append(
+            f"{r['controller']:<16}{r['joint']:>6}{r['iae']:>10.4f}{_fmt(pi):>9}{pct(r['iae'], pi) if pi else '':>8}"
+            f"{r['itae']:>10.4f}{_fmt(pt):>9}{pct(r['itae'], pt) if pt else '':>8}"
+        )
+    return "\n".join(lines)
+
+
+SIGNALS = ("q", "qd", "qdd", "q_ref", "qd_ref", "qdd_ref", "e", "edot", "tau", "s", "gamma_hat", "gamma", "z")
+
+
+def write_trajectories(run: ScenarioRun, path: Path) -> None:
+    """One NetCDF file with every logged signal of every controller:
+    ``xarray.open_dataset(path)`` opens it (dims ``controller``, ``time``, ``joint``)."""
+    from scipy.io import netcdf_file
+
+    ids = list(run.results)
+    first = run.results[ids[0]]
+    nt, n = first.q.shape
+    width = max(len(c) for c in ids)
+    with atomic_path(path) as tmp:
+        f = netcdf_file(tmp, "w", version=2)
+        try:
+            f.title = f"slidingmode trajectories, scenario {run.scenario.name}"
+            f.labels = ";".join(run.results[c].config["label"] for c in ids)
+            f.createDimension("controller", len(ids))
+            f.createDimension("time", nt)
+            f.createDimension("joint", n)
+            f.createDimension("id_len", width)
+            v = f.createVariable("controller", "c", ("controller", "id_len"))
+            v[:] = np.array([list(c.ljust(width, "\0")) for c in ids], dtype="S1")
+            v._Encoding = "utf-8"  # xarray decodes the ids to str
+            v = f.createVariable("time", "d", ("time",))
+            v[:] = first.t
+            v.units = "s"
+            v = f.createVariable("joint", "i", ("joint",))
+            v[:] = np.arange(1, n + 1)
+            for name in SIGNALS:
+                v = f.createVariable(name, "d", ("controller", "time", "joint"))
+                v[:] = np.stack([getattr(run.results[c], name) for c in ids])
+            nc = max(run.results[c].xc.shape[1] for c in ids)
+            if nc:
+                f.createDimension("xc_index", nc)
+                v = f.createVariable("xc", "d", ("controller", "time", "xc_index"))
+                data = np.full((len(ids), nt, nc), np.nan)
+                for i, c in enumerate(ids):
+                    data[i, :, : run.results[c].xc.shape[1]] = run.results[c].xc
+                v[:] = data
+        finally:
+            f.close()
+
+
+def write_outputs(run: ScenarioRun, out: str | Path, figures: bool = True) -> dict[str, Path]:
+    """Write table1.csv, metrics.csv, scenario.toml, trajectories.nc and fig2-7 (png, pdf)."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    rows = table1_rows(run)
+    paths = {
+        "table1": out / "table1.csv",
+        "metrics": out / "metrics.csv",
+        "scenario": out / "scenario.toml",
+        "trajectories": out / "trajectories.nc",
+    }
+    write_text(paths["table1"], _csv(rows, ["controller", "label", "joint", "iae", "itae", "paper_iae", "paper_itae"]))
+    mrows = metrics_rows(run)
+    write_text(paths["metrics"], _csv(mrows, ["controller", "joint", *mt.PER_JOINT, *mt.SCALAR]))
+    write_text(paths["scenario"], dump_toml(run.scenario))
+    write_trajectories(run, paths["trajectories"])
+    if figures:
+        from slidingmode.plotting import paper_figures
+
+        paths.update(paper_figures(run, out))
+    return paths

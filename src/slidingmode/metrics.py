@@ -1,0 +1,108 @@
+"""Metrics computed from a :class:`~slidingmode.simulation.SimulationResult`, never by re-running.
+
+All integrals use the trapezoid rule on the result's time grid (the logging grid). Per-joint
+metrics return arrays of shape ``(n_joints,)``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from slidingmode._validate import ParameterError
+
+
+def _trapz(y: np.ndarray, t: np.ndarray) -> np.ndarray:
+    return np.trapezoid(y, t, axis=0)
+
+
+def iae(r) -> np.ndarray:
+    """Eq (50): ``int_0^tn |e_i| dt``."""
+    return _trapz(np.abs(r.e), r.t)
+
+
+def itae(r) -> np.ndarray:
+    """Eq (51): ``int_0^tn t |e_i| dt``."""
+    return _trapz(r.t[:, None] * np.abs(r.e), r.t)
+
+
+def ise(r) -> np.ndarray:
+    return _trapz(r.e**2, r.t)
+
+
+def rms_error(r) -> np.ndarray:
+    return np.sqrt(ise(r) / (r.t[-1] - r.t[0]))
+
+
+def max_abs_error(r, after: float | None = None) -> np.ndarray:
+    """``max |e_i|`` over the run, or over ``t >= after``."""
+    mask = np.ones_like(r.t, dtype=bool) if after is None else r.t >= after
+    if not mask.any():
+        raise ParameterError(f"after must be within the run [{r.t[0]}, {r.t[-1]}], got {after!r}")
+    return np.abs(r.e[mask]).max(axis=0)
+
+
+def _settle_time(t: np.ndarray, inside: np.ndarray) -> float:
+    """First time after which ``inside`` holds to the end (NaN if it never settles)."""
+    if not inside[-1]:
+        return float("nan")
+    outside = np.flatnonzero(~inside)
+    return float(t[0] if outside.size == 0 else t[outside[-1] + 1])
+
+
+def convergence_time(r, tol: float = 1e-3) -> np.ndarray:
+    """Per joint: the first time after which ``|e_i|`` stays below ``tol`` (NaN: never)."""
+    return np.array([_settle_time(r.t, np.abs(r.e[:, i]) < tol) for i in range(r.n_joints)])
+
+
+def reaching_time(r, tol: float = 1e-3) -> float:
+    """The first time after which ``||S||`` stays below ``tol`` (NaN: never)."""
+    return _settle_time(r.t, np.linalg.norm(r.s, axis=1) < tol)
+
+
+def control_effort(r) -> float:
+    """``int ||tau||^2 dt``."""
+    return float(_trapz(np.sum(r.tau**2, axis=1), r.t))
+
+
+def max_abs_torque(r) -> np.ndarray:
+    return np.abs(r.tau).max(axis=0)
+
+
+def chattering_index(r, grid_hz: float = 1000.0) -> np.ndarray:
+    """Total variation of ``tau`` per second on a fixed ``grid_hz`` grid, per joint.
+
+    The log is sampled at the grid (it must be at least as fine), so the index does not
+    depend on the integration step.
+    """
+    dt_log = float(np.median(np.diff(r.t)))
+    stride = (1.0 / grid_hz) / dt_log
+    k = round(stride)
+    if k < 1 or abs(stride - k) > 1e-6:
+        raise ParameterError(
+            f"chattering_index needs a log interval that divides 1/grid_hz = {1 / grid_hz:g} s, got {dt_log:g} s"
+        )
+    tau = r.tau[::k]
+    duration = r.t[::k][-1] - r.t[0]
+    return np.abs(np.diff(tau, axis=0)).sum(axis=0) / duration
+
+
+PER_JOINT = ("iae", "itae", "ise", "rms_error", "max_abs_error", "max_abs_error_after", "convergence_time",
+             "max_abs_torque", "chattering_index")
+SCALAR = ("reaching_time", "control_effort")
+
+
+def all_metrics(r, after: float = 10.0, convergence_tol: float = 1e-3, reaching_tol: float = 1e-3) -> dict:
+    """Every metric: per-joint ones as arrays, the rest as floats."""
+    return {
+        "iae": iae(r),
+        "itae": itae(r),
+        "ise": ise(r),
+        "rms_error": rms_error(r),
+        "max_abs_error": max_abs_error(r),
+        "max_abs_error_after": max_abs_error(r, after) if after <= r.t[-1] else np.full(r.n_joints, np.nan),
+        "convergence_time": convergence_time(r, convergence_tol),
+        "max_abs_torque": max_abs_torque(r),
+        "chattering_index": chattering_index(r),
+        "reaching_time": reaching_time(r, reaching_tol),
+        "control_effort": control_effort(r),
+    }
