@@ -5,7 +5,7 @@ Based on Nonsingular Fast Terminal Sliding Mode", IJCAS 20(10), 2022.
 """
 
 from slidingmode._validate import ParameterError
-from slidingmode.control import NFTSMC, BoundaryLayerSat, Fraction, NFTSManifold, RobustSat, Sign, Tanh
+from slidingmode.control import NFTSMC, BoundaryLayerSat, Fraction, NFTSManifold, RobustSat, Sign, Tanh, ZeroTorque
 from slidingmode.observers import NDOB, NoObserver
 from slidingmode.plants import (
     ParameterEvent,
@@ -42,5 +42,6 @@ __all__ = [
     "TruePlant",
     "TwoLinkArm",
     "ViscousCoulombFriction",
+    "ZeroTorque",
     "simulate",
 ]

@@ -1,6 +1,7 @@
 """Sliding manifolds, switching functions and control laws."""
 
 from slidingmode.control.nftsmc import NFTSMC, NFTSManifold
+from slidingmode.control.passive import ZeroTorque
 from slidingmode.control.switching import (
     SWITCHING_TYPES,
     BoundaryLayerSat,
@@ -21,4 +22,5 @@ __all__ = [
     "Sign",
     "SwitchingFunction",
     "Tanh",
+    "ZeroTorque",
 ]

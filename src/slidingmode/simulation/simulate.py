@@ -170,6 +170,7 @@ def simulate(
             nominal.pack(), plant.friction.pack(), plant.disturbance.pack(), reference.pack(), controller.pack(),
             observer.pack(), options.max_abs, L_t, L_x, L_ref, L_tau, L_s, L_gh, L_gamma, L_qdd, diag)
     misses = sum(run.stats.cache_misses.values())
+    hits = sum(run.stats.cache_hits.values())
     t_start = time.perf_counter()
     status, step, index, value = run(*args)
     t_end = time.perf_counter()
@@ -190,7 +191,8 @@ def simulate(
         z=L_x[:, 2 * n:2 * n + nz], xc=L_x[:, 2 * n + nz:],
         stats={
             "steps": nsteps, "dt": options.dt, "sim_seconds": horizon, "wall_seconds": t_end - t_start,
-            "setup_seconds": t_start - t_build, "compiled": bool(compiled_now), "method": options.method,
+            "setup_seconds": t_start - t_build, "compiled": bool(compiled_now),
+            "cache_hit": sum(run.stats.cache_hits.values()) > hits, "method": options.method,
             "control_period": options.control_period, "log_interval": options.log_interval,
         },
         diagnostics=controller.diagnostics(diag) if hasattr(controller, "diagnostics") else {},

@@ -1,0 +1,30 @@
+import numpy as np
+import pytest
+
+import slidingmode as sm
+from slidingmode.scenario import load_scenario
+
+
+@pytest.fixture(scope="session")
+def sun2022():
+    return load_scenario("sun2022")
+
+
+@pytest.fixture(scope="session")
+def sun2022_run(sun2022):
+    from slidingmode.experiment import run_scenario
+
+    return run_scenario(sun2022)
+
+
+@pytest.fixture
+def rng():
+    return np.random.default_rng(20221213)
+
+
+def passive_arm_run(dt, horizon=1.0, method="rk4", q0=(0.3, -0.4), qd0=(0.5, -0.2)):
+    """The unforced, frictionless arm (gravity only) under zero torque."""
+    arm = sm.TwoLinkArm()
+    return sm.simulate(sm.TruePlant(arm), arm, sm.ZeroTorque(2), sm.Reference.constant([0.0, 0.0]),
+                       q0=q0, qd0=qd0, horizon=horizon,
+                       options=sm.SimOptions(dt=dt, method=method, log_interval=horizon / 10))

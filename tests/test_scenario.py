@@ -1,0 +1,53 @@
+"""Scenario files: round trip, and errors that name the field."""
+
+import tomllib
+
+import pytest
+
+from slidingmode.scenario import ScenarioError, dump_toml, load_scenario, scenario_from_dict
+
+
+def test_resolved_toml_round_trips(sun2022, tmp_path):
+    text = dump_toml(sun2022)
+    p = tmp_path / "s.toml"
+    p.write_text(text)
+    again = load_scenario(p)
+    assert dump_toml(again) == text
+    assert again.plant.model.m1 == pytest.approx(0.6) and again.plant.events[0].set == {"m2": 3.5}
+    assert again.controller("rnftsmc").observer.Lambda == (20.0, 20.0)
+
+
+def _base():
+    from importlib import resources
+
+    return tomllib.loads(resources.files("slidingmode.scenarios").joinpath("sun2022.toml").read_text())
+
+
+def test_unknown_key_is_named():
+    d = _base()
+    d["plant"]["friction"]["viscus"] = [1.0, 1.0]
+    with pytest.raises(ScenarioError, match=r"plant.friction: unknown key\(s\) \['viscus'\]; known keys: coulomb, viscous"):
+        scenario_from_dict(d)
+    d = _base()
+    d["controllers"][0]["Kk"] = 3
+    with pytest.raises(ScenarioError, match=r"controllers\[0\]: unknown key\(s\) \['Kk'\]"):
+        scenario_from_dict(d)
+
+
+def test_bad_value_is_named():
+    d = _base()
+    d["controllers"][1]["K2"] = [1.0, -1.0]
+    with pytest.raises(ScenarioError, match=r"controllers\[1\]: K2\[1\] must be > 0, got -1.0"):
+        scenario_from_dict(d)
+    d = _base()
+    d["controllers"][0]["switching"]["sigma"] = 0
+    with pytest.raises(ScenarioError, match=r"controllers\[0\].switching: switching.sigma must be > 0, got 0.0"):
+        scenario_from_dict(d)
+    d = _base()
+    d["plant"]["events"][0]["time"] = 10.00005
+    with pytest.raises(ScenarioError, match=r"events\[0\].time must be a whole multiple of dt"):
+        scenario_from_dict(d)
+    d = _base()
+    d["initial"]["q"] = [0.8]
+    with pytest.raises(ScenarioError, match=r"initial.q must have 2 entries"):
+        scenario_from_dict(d)
