@@ -107,7 +107,8 @@ class Scenario:
         for c in self.controllers:
             if c.id == cid:
                 return c
-        raise ScenarioError(f"no controller {cid!r} in scenario {self.name!r}; it has {[c.id for c in self.controllers]}")
+        ids = [c.id for c in self.controllers]
+        raise ScenarioError(f"no controller {cid!r} in scenario {self.name!r}; it has {ids}")
 
 
 # ---------------------------------------------------------------------------- parsing

@@ -1,0 +1,108 @@
+"""Time the paper run (20 s, RK4, dt = 1e-4, RNFTSMC + NDOB at every stage) once compiled.
+
+Reports the minimum of N runs (noisy 2-core machines: repeat and take the minimum), the
+real-time factor, and the ratio to a baseline measured in the same run: the same closed loop
+written as a plain Python + NumPy loop (what a user would write first), timed on a short
+horizon and scaled per step. Also times `slidingmode reproduce sun2022` end to end.
+
+    python benchmarks/bench_paper_run.py [--repeat 10]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+from slidingmode.scenario import load_scenario
+from slidingmode.simulation import simulate
+
+
+def numpy_loop(sc, spec, horizon):
+    """The benchmark as a plain NumPy loop (no compilation), for the baseline ratio."""
+    n = 2
+    nom = sc.nominal
+    models = sc.plant.models()
+    fr = sc.plant.friction
+    dist = sc.plant.disturbance
+    ctrl = spec.controller
+    m = ctrl.manifold
+    K1, K2, A, B = (np.array(v) for v in (m.K1, m.K2, m.alpha, m.beta))
+    K, H = np.array(ctrl.K), np.array(ctrl.H)
+    sw = ctrl.switching
+    lam = np.array(spec.observer.Lambda)
+    dt = sc.options.dt
+    t_event = sc.plant.events[0].time
+
+    def f(t, x, arm):
+        q, qd, z = x[:n], x[n:2 * n], x[2 * n:]
+        qr, qdr, qddr = sc.reference(t)
+        M0, h0 = nom.mass_matrix(q), nom.bias(q, qd)
+        e, ed = q - qr, qd - qdr
+        S = e + K1 * np.abs(e) ** A * np.sign(e) + K2 * np.abs(ed) ** B * np.sign(ed)
+        eq = -(1 + K1 * A * np.abs(e) ** (A - 1)) * np.abs(ed) ** (2 - B) * np.sign(ed) / (K2 * B)
+        gh = z + lam * qd
+        tau = M0 @ (qddr + eq - (K * S + H * sw(S))) + h0 - gh
+        dz = -lam * np.linalg.solve(M0, tau + gh - h0)
+        qdd = np.linalg.solve(arm.mass_matrix(q), tau + dist(t, n) - arm.bias(q, qd) - fr(q, qd))
+        return np.concatenate([qd, qdd, dz])
+
+    x = np.concatenate([sc.q0, sc.qd0, np.zeros(n)])
+    steps = round(horizon / dt)
+    for k in range(steps):
+        t = k * dt
+        arm = models[1] if t >= t_event else models[0]
+        k1 = f(t, x, arm)
+        k2 = f(t + dt / 2, x + dt / 2 * k1, arm)
+        k3 = f(t + dt / 2, x + dt / 2 * k2, arm)
+        k4 = f(t + dt, x + dt * k3, arm)
+        x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return steps
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--repeat", type=int, default=10)
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args()
+    sc = load_scenario("sun2022")
+    spec = sc.controller("rnftsmc")
+
+    def once():
+        return simulate(sc.plant, sc.nominal, spec.controller, sc.reference, q0=sc.q0, qd0=sc.qd0,
+                        horizon=sc.horizon, observer=spec.observer, options=sc.options)
+
+    t = time.perf_counter()
+    first = once()
+    first_call = time.perf_counter() - t
+    times = [once().stats["wall_seconds"] for _ in range(args.repeat)]
+    steps = first.stats["steps"]
+    t = time.perf_counter()
+    np_steps = numpy_loop(sc, spec, 0.05)
+    np_per_step = (time.perf_counter() - t) / np_steps
+    with tempfile.TemporaryDirectory() as d:
+        t = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "slidingmode.cli", "reproduce", "sun2022", "--out", d],
+                       check=True, capture_output=True)
+        reproduce = time.perf_counter() - t
+    res = {
+        "seconds_min": min(times), "seconds_median": float(np.median(times)), "steps": steps,
+        "sim_seconds": sc.horizon, "first_call_seconds": first_call,
+        "real_time_factor": sc.horizon / min(times), "steps_per_second": steps / min(times),
+        "numpy_loop_seconds_per_step": np_per_step, "speedup_vs_numpy_loop": np_per_step * steps / min(times),
+        "reproduce_seconds": reproduce,
+    }
+    if args.json:
+        print(json.dumps(res))
+    else:
+        for k, v in res.items():
+            print(f"{k:>28}: {v:.4g}")
+
+
+if __name__ == "__main__":
+    main()
