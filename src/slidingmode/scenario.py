@@ -133,7 +133,6 @@ def _parse_plant(t: dict, nominal: TwoLinkArm) -> TruePlant:
         raise ScenarioError(f"plant.type must be 'arm2', got {t['type']!r}")
     arm_keys = {k: v for k, v in t.items() if k in _ARM_KEYS | {"type", "scale"}}
     model = _parse_arm(arm_keys, path, base=nominal)
-    n = model.n_joints
     friction = None
     if "friction" in t:
         f = t["friction"]
@@ -149,10 +148,7 @@ def _parse_plant(t: dict, nominal: TwoLinkArm) -> TruePlant:
         p = f"plant.events[{i}]"
         _check_keys(e, p, {"time", "set"}, set())
         events.append(_wrap(p, ParameterEvent, e["time"], e["set"]))
-    plant = _wrap(path, TruePlant, model, friction, SinusoidalDisturbance(tuple(terms)), tuple(events))
-    if plant.n_joints != n:  # pragma: no cover - TruePlant checks
-        raise ScenarioError("plant joint count mismatch")
-    return plant
+    return _wrap(path, TruePlant, model, friction, SinusoidalDisturbance(tuple(terms)), tuple(events))
 
 
 def _parse_reference(t: dict) -> Reference:
