@@ -10,6 +10,7 @@ import csv
 import io
 import math
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -25,7 +26,9 @@ class ScenarioRun:
     scenario: Scenario
     results: dict[str, SimulationResult]
 
+    @cached_property
     def metrics(self) -> dict[str, dict]:
+        """Every metric of every controller, computed once from the results."""
         m = self.scenario.metrics
         return {cid: mt.all_metrics(r, m.after, m.convergence_tol, m.reaching_tol) for cid, r in self.results.items()}
 
@@ -49,7 +52,7 @@ def _fmt(x) -> str:
 
 def table1_rows(run: ScenarioRun) -> list[dict]:
     rows = []
-    allm = run.metrics()
+    allm = run.metrics
     for spec in run.scenario.controllers:
         if spec.id not in run.results:
             continue
@@ -75,7 +78,7 @@ def _csv(rows: list[dict], columns: list[str]) -> str:
 
 def metrics_rows(run: ScenarioRun) -> list[dict]:
     rows = []
-    for cid, m in run.metrics().items():
+    for cid, m in run.metrics.items():
         n = run.results[cid].n_joints
         for j in range(n):
             row = {"controller": cid, "joint": j + 1}

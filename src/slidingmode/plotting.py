@@ -21,10 +21,6 @@ FIGURES = {
 }
 
 
-def _signal(r, name):
-    return getattr(r, name)
-
-
 def figure(run, key: str, controllers: list[str] | None = None):
     """Draw one of the paper's Figs 2-7; returns ``(fig, axes)``."""
     title, name, ylabel, with_ref = FIGURES[key]
@@ -40,7 +36,7 @@ def figure(run, key: str, controllers: list[str] | None = None):
             ax.plot(first.t, ref[:, j], "k--", lw=1.2, label="reference")
         for cid in ids:
             r = run.results[cid]
-            ax.plot(r.t, _signal(r, name)[:, j], lw=0.9, label=r.config.get("label", cid))
+            ax.plot(r.t, getattr(r, name)[:, j], lw=0.9, label=r.config.get("label", cid))
         for te in events:
             ax.axvline(te, color="0.5", ls=":", lw=1)
         ax.set_ylabel(ylabel % (j + 1))
@@ -52,7 +48,7 @@ def figure(run, key: str, controllers: list[str] | None = None):
             for cid in ids:
                 r = run.results[cid]
                 m = (r.t >= te - 0.2) & (r.t <= te + 2.0)
-                ins.plot(r.t[m], _signal(r, name)[m, j], lw=0.8)
+                ins.plot(r.t[m], getattr(r, name)[m, j], lw=0.8)
             ins.axvline(te, color="0.5", ls=":", lw=1)
             ins.tick_params(labelsize=7)
             ins.set_title(f"after t = {te:g} s", fontsize=7)
