@@ -13,7 +13,7 @@ import numpy as np
 from numba import njit
 
 
-@njit(inline="always", cache=True)
+@njit(forceinline=True, cache=True)
 def solve_spd(M, b, out):
     """Solve ``M x = b`` for a symmetric positive-definite ``M``; write ``x`` into ``out``.
 
@@ -61,7 +61,7 @@ def _cholesky_solve(M, b, out):
         out[i] = acc / L[i * n + i]
 
 
-@njit(inline="always", cache=True)
+@njit(forceinline=True, cache=True)
 def matvec(M, v, out):
     """``out = M @ v`` for a small dense matrix."""
     n = v.shape[0]

@@ -15,7 +15,7 @@ from numba import njit
 from slidingmode._validate import ParameterError, positive, scalar
 
 
-@njit(inline="always", cache=True)
+@njit(forceinline=True, cache=True)
 def arm2_dynamics(q, qd, p, M, h):
     """Fill ``M = M(q)`` and ``h = C(q, qd) qd + G(q)`` of eq (47).
 

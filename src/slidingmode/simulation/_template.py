@@ -1,11 +1,14 @@
 """Source template of the compiled closed loop; :mod:`slidingmode.simulation.compose` fills in
 the component imports and sizes and writes the result as a module numba can cache.
 
-Speed rules (measured, see ``shared/specs/engine.md``): the hot path creates no array views
-and passes no arrays across real calls (both cost reference counting on every stage); the
-components are ``inline="always"`` and are inlined once, into the stage evaluation ``_eval``,
-which the RK loop calls from a single site. The step-boundary evaluation (logging, sampled
-control) runs every few steps and calls a non-inlined copy of the same function.
+Speed rules (measured, see ``shared/specs/engine.md`` and ``benchmarks/``): the hot path creates
+no array views and passes no reference-counted arrays (buffers are borrowed views, see
+``_borrow``); components are ``forceinline=True``, so LLVM (not numba's IR inliner, which copies
+and re-types every inlined body and made a cold compile take 25 s) merges them into the stage
+evaluation ``_eval`` and the trigonometry shared by the true and the nominal plant is computed
+once. The RK loop calls ``_eval`` from one site; the step-boundary evaluation (logging, sampled
+control), which runs every few steps, calls a non-inlined copy. Both are called with run-time
+(not literal) flags so that each compiles once.
 """
 
 HEADER = '''\
@@ -17,7 +20,7 @@ import numpy as np
 from numba import njit
 
 from slidingmode.linalg import solve_spd
-from slidingmode.simulation._borrow import borrow
+from slidingmode.simulation._borrow import borrow, borrow_fixed
 {imports}
 
 N = {n}
@@ -25,6 +28,8 @@ NZ = {nz}
 NC = {nc}
 NX = 2 * N + NZ + NC
 WS = {ws}
+NZB = max(NZ, 1)  # buffer sizes (a zero-length state still gets a buffer)
+NCB = max(NC, 1)
 '''
 
 BODY = '''
@@ -32,8 +37,8 @@ BODY = '''
 def _eval_py(t, x, compute_ctrl, held, p_true, p_nom, p_fr, p_dist, p_ref, p_ctrl, p_obs, bufs, M, M0, tau, diag, dx):
     """One evaluation of the closed loop at (t, x): control (or the held torque), observer,
     true-plant acceleration; writes dx = (qd, qdd, dz, dxc). ``bufs`` holds the signal buffers
-    (a tuple: numba inlines at most ~30 arguments)."""
-    q, qd, z, xc, qr, qdr, qddr, h0, gh, s, h, fr, d, rhs, qdd, dz, dxc, wl, wo = bufs
+    (a tuple, to keep the argument list short)."""
+    q, qd, z, xc, qr, qdr, qddr, h0, gh, s, h, fr, d, rhs, qdd, dz, dxc, wl, wo, tlast = bufs
     for i in range(N):
         q[i] = x[i]
         qd[i] = x[N + i]
@@ -42,7 +47,9 @@ def _eval_py(t, x, compute_ctrl, held, p_true, p_nom, p_fr, p_dist, p_ref, p_ctr
     for i in range(NC):
         xc[i] = x[2 * N + NZ + i]
     if compute_ctrl:
-        reference(t, p_ref, qr, qdr, qddr)
+        if t != tlast[0]:  # time-only terms once per distinct stage time (RK4 stages 2 and 3 share one)
+            reference(t, p_ref, qr, qdr, qddr)
+            tlast[0] = t
         nominal_dynamics(q, qd, p_nom, M0, h0)
         observer_output(q, qd, z, p_obs, gh)
         control_law(t, q, qd, qr, qdr, qddr, M0, h0, gh, xc, p_ctrl, tau, s, dxc, diag, wl)
@@ -53,7 +60,9 @@ def _eval_py(t, x, compute_ctrl, held, p_true, p_nom, p_fr, p_dist, p_ref, p_ctr
     # true plant, eq (1): M qdd = tau + tau_d - C qd - G - F
     true_dynamics(q, qd, p_true, M, h)
     friction(q, qd, p_fr, fr)
-    disturbance(t, p_dist, d)
+    if t != tlast[1]:
+        disturbance(t, p_dist, d)
+        tlast[1] = t
     for i in range(N):
         rhs[i] = tau[i] + d[i] - h[i] - fr[i]
     solve_spd(M, rhs, qdd)
@@ -70,14 +79,14 @@ def _eval_py(t, x, compute_ctrl, held, p_true, p_nom, p_fr, p_dist, p_ref, p_ctr
             dx[2 * N + i] = 0.0
 
 
-_eval = njit(inline="always", cache=True)(_eval_py)
+_eval = njit(forceinline=True, cache=True)(_eval_py)
 
 
 @njit(cache=True)
 def _keep_alive(owners):
     """A real use of every buffer owner, so none is freed while its borrowed view is live."""
     return len(owners)
-_eval_boundary = njit(cache=True)(_eval_py)
+_eval_boundary = _eval
 
 
 @njit(cache=True)
@@ -92,62 +101,64 @@ def run(x0, t0, dt, nsteps, method, ctrl_every, log_every, P_true, event_steps,
     Returns (status, step, index, value): status 0 = ok, 1 = non-finite, 2 = |x| > max_abs.
     """
     q_ = np.zeros(N)
-    q = borrow(q_)
+    q = borrow_fixed(q_, N)
     qd_ = np.zeros(N)
-    qd = borrow(qd_)
-    z_ = np.zeros(max(NZ, 1))
-    z = borrow(z_)
-    xc_ = np.zeros(max(NC, 1))
-    xc = borrow(xc_)
+    qd = borrow_fixed(qd_, N)
+    z_ = np.zeros(NZB)
+    z = borrow_fixed(z_, NZB)
+    xc_ = np.zeros(NCB)
+    xc = borrow_fixed(xc_, NCB)
     qr_ = np.zeros(N)
-    qr = borrow(qr_)
+    qr = borrow_fixed(qr_, N)
     qdr_ = np.zeros(N)
-    qdr = borrow(qdr_)
+    qdr = borrow_fixed(qdr_, N)
     qddr_ = np.zeros(N)
-    qddr = borrow(qddr_)
+    qddr = borrow_fixed(qddr_, N)
     h0_ = np.zeros(N)
-    h0 = borrow(h0_)
+    h0 = borrow_fixed(h0_, N)
     gh_ = np.zeros(N)
-    gh = borrow(gh_)
+    gh = borrow_fixed(gh_, N)
     s_ = np.zeros(N)
-    s = borrow(s_)
+    s = borrow_fixed(s_, N)
     h_ = np.zeros(N)
-    h = borrow(h_)
+    h = borrow_fixed(h_, N)
     fr_ = np.zeros(N)
-    fr = borrow(fr_)
+    fr = borrow_fixed(fr_, N)
     d_ = np.zeros(N)
-    d = borrow(d_)
+    d = borrow_fixed(d_, N)
     rhs_ = np.zeros(N)
-    rhs = borrow(rhs_)
+    rhs = borrow_fixed(rhs_, N)
     qdd_ = np.zeros(N)
-    qdd = borrow(qdd_)
-    dz_ = np.zeros(max(NZ, 1))
-    dz = borrow(dz_)
-    dxc_ = np.zeros(max(NC, 1))
-    dxc = borrow(dxc_)
+    qdd = borrow_fixed(qdd_, N)
+    dz_ = np.zeros(NZB)
+    dz = borrow_fixed(dz_, NZB)
+    dxc_ = np.zeros(NCB)
+    dxc = borrow_fixed(dxc_, NCB)
     wl_ = np.zeros(WS)
-    wl = borrow(wl_)
+    wl = borrow_fixed(wl_, WS)
     wo_ = np.zeros(N)
-    wo = borrow(wo_)
+    wo = borrow_fixed(wo_, N)
     M_ = np.zeros((N, N))
-    M = borrow(M_)
+    M = borrow_fixed(M_, N)
     M0_ = np.zeros((N, N))
-    M0 = borrow(M0_)
+    M0 = borrow_fixed(M0_, N)
     tau_ = np.zeros(N)
-    tau = borrow(tau_)
+    tau = borrow_fixed(tau_, N)
     held_ = np.zeros(N)
-    held = borrow(held_)
-    bufs = (q, qd, z, xc, qr, qdr, qddr, h0, gh, s, h, fr, d, rhs, qdd, dz, dxc, wl, wo)
+    held = borrow_fixed(held_, N)
+    tlast_ = np.full(2, np.nan)  # times at which the reference and the disturbance were last evaluated
+    tlast = borrow_fixed(tlast_, 2)
+    bufs = (q, qd, z, xc, qr, qdr, qddr, h0, gh, s, h, fr, d, rhs, qdd, dz, dxc, wl, wo, tlast)
     x_ = x0.copy()
-    x = borrow(x_)
+    x = borrow_fixed(x_, NX)
     xt_ = np.empty(NX)
-    xt = borrow(xt_)
+    xt = borrow_fixed(xt_, NX)
     kk_ = np.empty(NX)
-    kk = borrow(kk_)
+    kk = borrow_fixed(kk_, NX)
     acc_ = np.empty(NX)
-    acc = borrow(acc_)
+    acc = borrow_fixed(acc_, NX)
     dxb_ = np.empty(NX)
-    dxb = borrow(dxb_)
+    dxb = borrow_fixed(dxb_, NX)
     diag_log_ = np.zeros(diag.shape[0])
     diag_log = borrow(diag_log_)
     p_true_ = P_true[0].copy()
@@ -172,6 +183,8 @@ def run(x0, t0, dt, nsteps, method, ctrl_every, log_every, P_true, event_steps,
         an = (0.0, 0.0, 0.0, 0.0)
     sampled = ctrl_every > 0
     continuous = not sampled
+    yes = nsteps >= 0  # run-time True/False: literal flags would compile _eval_boundary twice
+    no = not yes
     Tc = dt * ctrl_every
     ev = 0
     ilog = 0
@@ -186,11 +199,11 @@ def run(x0, t0, dt, nsteps, method, ctrl_every, log_every, P_true, event_steps,
         if instant or logging:
             # the step-boundary evaluation; a log-only evaluation leaves diagnostics alone
             dg = diag if instant else diag_log
-            _eval_boundary(t, x, True, held, p_true, p_nom, p_fr, p_dist, p_ref, p_ctrl, p_obs,
+            _eval_boundary(t, x, yes, held, p_true, p_nom, p_fr, p_dist, p_ref, p_ctrl, p_obs,
                            bufs, M, M0, tau, dg, dxb)
             if sampled and not instant:
                 # log the torque actually applied: recompute the plant under the held torque
-                _eval_boundary(t, x, False, held, p_true, p_nom, p_fr, p_dist, p_ref, p_ctrl, p_obs,
+                _eval_boundary(t, x, no, held, p_true, p_nom, p_fr, p_dist, p_ref, p_ctrl, p_obs,
                                bufs, M, M0, tau, diag_log, dxb)
             if logging:
                 L_t[ilog] = t
@@ -233,11 +246,11 @@ def run(x0, t0, dt, nsteps, method, ctrl_every, log_every, P_true, event_steps,
             v = x[i] + dt * acc[i]
             x[i] = v
             if not math.isfinite(v):
-                _keep_alive((q_, qd_, z_, xc_, qr_, qdr_, qddr_, h0_, gh_, s_, h_, fr_, d_, rhs_, qdd_, dz_, dxc_, wl_, wo_, M_, M0_, tau_, held_, x_, xt_, kk_, acc_, dxb_, diag_log_, p_true_))
+                _keep_alive((q_, qd_, z_, xc_, qr_, qdr_, qddr_, h0_, gh_, s_, h_, fr_, d_, rhs_, qdd_, dz_, dxc_, wl_, wo_, M_, M0_, tau_, held_, x_, xt_, kk_, acc_, dxb_, diag_log_, p_true_, tlast_))
                 return 1, k + 1, i, v
             if i < 2 * N and abs(v) > max_abs:
-                _keep_alive((q_, qd_, z_, xc_, qr_, qdr_, qddr_, h0_, gh_, s_, h_, fr_, d_, rhs_, qdd_, dz_, dxc_, wl_, wo_, M_, M0_, tau_, held_, x_, xt_, kk_, acc_, dxb_, diag_log_, p_true_))
+                _keep_alive((q_, qd_, z_, xc_, qr_, qdr_, qddr_, h0_, gh_, s_, h_, fr_, d_, rhs_, qdd_, dz_, dxc_, wl_, wo_, M_, M0_, tau_, held_, x_, xt_, kk_, acc_, dxb_, diag_log_, p_true_, tlast_))
                 return 2, k + 1, i, v
-    _keep_alive((q_, qd_, z_, xc_, qr_, qdr_, qddr_, h0_, gh_, s_, h_, fr_, d_, rhs_, qdd_, dz_, dxc_, wl_, wo_, M_, M0_, tau_, held_, x_, xt_, kk_, acc_, dxb_, diag_log_, p_true_))
+    _keep_alive((q_, qd_, z_, xc_, qr_, qdr_, qddr_, h0_, gh_, s_, h_, fr_, d_, rhs_, qdd_, dz_, dxc_, wl_, wo_, M_, M0_, tau_, held_, x_, xt_, kk_, acc_, dxb_, diag_log_, p_true_, tlast_))
     return 0, nsteps, -1, 0.0
 '''
