@@ -20,14 +20,15 @@ def test_scenario_show_then_run_edited_file(tmp_path):
     f = tmp_path / "short.toml"
     f.write_text(text)
     out = tmp_path / "out"
-    res = _cli("run", str(f), "--out", str(out))
+    res = _cli("run", str(f), "--out", str(out), "--controller", "rnftsmc", "--controller", "nftsmc")
     assert res.returncode == 0, res.stderr
     assert "rnftsmc" in res.stdout and "paper" in res.stdout
     t = pd.read_csv(out / "table1.csv")
     assert list(t.columns) == ["controller", "label", "joint", "iae", "itae", "paper_iae", "paper_itae"]
     assert set(t.controller) == {"rnftsmc", "nftsmc"} and set(t.joint) == {1, 2}
     assert t.loc[t.controller == "nftsmc", "paper_iae"].isna().all()
-    for name in ("metrics.csv", "scenario.toml", "trajectories.nc", *(f"fig{k}.{e}" for k in range(2, 8)
+    assert "(needs the controllers rnftsmc, yang2011, boukattaya2018)" in (out / "report.md").read_text()
+    for name in ("metrics.csv", "scenario.toml", "trajectories.nc", "report.md", *(f"fig{k}.{e}" for k in range(2, 8)
                                                                      for e in ("png", "pdf"))):
         assert (out / name).stat().st_size > 0, name
     xr = pytest.importorskip("xarray")

@@ -41,7 +41,7 @@ def test_bad_value_is_named():
         scenario_from_dict(d)
     d = _base()
     d["controllers"][0]["switching"]["sigma"] = 0
-    with pytest.raises(ScenarioError, match=r"controllers\[0\].switching: switching.sigma must be > 0, got 0.0"):
+    with pytest.raises(ScenarioError, match=r"controllers\[0\]: switching.sigma must be > 0, got 0.0"):
         scenario_from_dict(d)
     d = _base()
     d["plant"]["events"][0]["time"] = 10.00005

@@ -16,7 +16,7 @@ def _run(source: str, out: str, figures: bool, controllers: list[str] | None) ->
 
     t0 = time.perf_counter()
     sc = load_scenario(source)
-    run = run_scenario(sc, controllers)
+    run = run_scenario(sc, controllers, theory=controllers is None)
     paths = write_outputs(run, out, figures=figures)
     print(format_table(table1_rows(run)))
     print(f"\nwrote {len(paths)} files to {out} in {time.perf_counter() - t0:.1f} s")

@@ -9,7 +9,7 @@ from __future__ import annotations
 import csv
 import io
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
 
@@ -23,8 +23,12 @@ from slidingmode.simulation import SimulationResult, simulate
 
 @dataclass
 class ScenarioRun:
+    """The results of a scenario's controllers, and the extra runs the paper's bounds need
+    (``theory``, see :func:`slidingmode.theory.theory_runs`; empty if not made)."""
+
     scenario: Scenario
     results: dict[str, SimulationResult]
+    theory: dict[str, SimulationResult] = field(default_factory=dict)
 
     @cached_property
     def metrics(self) -> dict[str, dict]:
@@ -33,8 +37,9 @@ class ScenarioRun:
         return {cid: mt.all_metrics(r, m.after, m.convergence_tol, m.reaching_tol) for cid, r in self.results.items()}
 
 
-def run_scenario(sc: Scenario, controllers: list[str] | None = None) -> ScenarioRun:
-    """Simulate every controller of ``sc`` (or those listed) on the scenario's true plant."""
+def run_scenario(sc: Scenario, controllers: list[str] | None = None, theory: bool = False) -> ScenarioRun:
+    """Simulate every controller of ``sc`` (or those listed) on the scenario's true plant; with
+    ``theory``, also the runs the paper's bounds need (if the scenario has an ``rnftsmc``)."""
     specs = sc.controllers if controllers is None else [sc.controller(c) for c in controllers]
     config = scenario_to_dict(sc)
     results = {}
@@ -43,7 +48,12 @@ def run_scenario(sc: Scenario, controllers: list[str] | None = None) -> Scenario
                      horizon=sc.horizon, observer=spec.observer, options=sc.options)
         r.config = {"scenario": config, "controller": spec.id, "label": spec.label}
         results[spec.id] = r
-    return ScenarioRun(sc, results)
+    truns = {}
+    if theory and any(c.id == "rnftsmc" for c in sc.controllers):
+        from slidingmode.theory import theory_runs
+
+        truns = theory_runs(sc)
+    return ScenarioRun(sc, results, truns)
 
 
 def _fmt(x) -> str:
@@ -151,7 +161,8 @@ def write_trajectories(run: ScenarioRun, path: Path) -> None:
 
 
 def write_outputs(run: ScenarioRun, out: str | Path, figures: bool = True) -> dict[str, Path]:
-    """Write table1.csv, metrics.csv, scenario.toml, trajectories.nc and fig2-7 (png, pdf)."""
+    """Write table1.csv, metrics.csv, scenario.toml, trajectories.nc, report.md and Figs 2-7
+    (png, pdf) of the scenario's figure controllers, and of all controllers in ``extended/``."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     rows = table1_rows(run)
@@ -166,8 +177,18 @@ def write_outputs(run: ScenarioRun, out: str | Path, figures: bool = True) -> di
     write_text(paths["metrics"], _csv(mrows, ["controller", "joint", *mt.PER_JOINT, *mt.SCALAR]))
     write_text(paths["scenario"], dump_toml(run.scenario))
     write_trajectories(run, paths["trajectories"])
+    from slidingmode.report import render
+
+    paths["report"] = out / "report.md"
+    write_text(paths["report"], render(run, run.theory))
     if figures:
         from slidingmode.plotting import paper_figures
 
-        paths.update(paper_figures(run, out))
+        ran = list(run.results)
+        main = [c for c in run.scenario.figure_controllers if c in ran] or ran
+        paths.update(paper_figures(run, out, main))
+        if set(ran) - set(main):
+            ext = out / "extended"
+            ext.mkdir(exist_ok=True)
+            paths.update({f"extended/{k}": v for k, v in paper_figures(run, ext, ran).items()})
     return paths

@@ -70,3 +70,67 @@ def matvec(M, v, out):
         for j in range(n):
             acc += M[i, j] * v[j]
         out[i] = acc
+
+
+@njit(forceinline=True, cache=True)
+def sym_eigmin(M, work):
+    """Smallest eigenvalue of a small symmetric matrix ``M`` (so ``||M^-1||_2 = 1 / sym_eigmin(M)``
+    for the SPD mass matrix). Closed form for n <= 2; cyclic Jacobi rotations on a copy in
+    ``work`` (n * n entries) otherwise, to ~1e-15 relative."""
+    n = M.shape[0]
+    if n == 1:
+        return M[0, 0]
+    if n == 2:
+        m = 0.5 * (M[0, 0] + M[1, 1])
+        d = 0.5 * (M[0, 0] - M[1, 1])
+        return m - math.sqrt(d * d + M[0, 1] * M[1, 0])
+    return _jacobi_eigmin(M, work)
+
+
+@njit(cache=True)
+def _jacobi_eigmin(M, A):
+    n = M.shape[0]
+    for i in range(n):
+        for j in range(n):
+            A[i * n + j] = M[i, j]
+    for _sweep in range(50):
+        off = 0.0
+        diag = 0.0
+        for i in range(n):
+            diag += A[i * n + i] * A[i * n + i]
+            for j in range(i + 1, n):
+                off += A[i * n + j] * A[i * n + j]
+        if off <= 1e-32 * diag:
+            break
+        for p in range(n - 1):
+            for q in range(p + 1, n):
+                apq = A[p * n + q]
+                if apq == 0.0:
+                    continue
+                theta = (A[q * n + q] - A[p * n + p]) / (2.0 * apq)
+                t = (1.0 if theta >= 0.0 else -1.0) / (abs(theta) + math.sqrt(theta * theta + 1.0))
+                c = 1.0 / math.sqrt(t * t + 1.0)
+                s = t * c
+                for k in range(n):  # columns p, q
+                    akp = A[k * n + p]
+                    akq = A[k * n + q]
+                    A[k * n + p] = c * akp - s * akq
+                    A[k * n + q] = s * akp + c * akq
+                for k in range(n):  # rows p, q
+                    apk = A[p * n + k]
+                    aqk = A[q * n + k]
+                    A[p * n + k] = c * apk - s * aqk
+                    A[q * n + k] = s * apk + c * aqk
+    lo = A[0]
+    for i in range(1, n):
+        lo = min(lo, A[i * n + i])
+    return lo
+
+
+@njit(forceinline=True, cache=True)
+def finish_torque(M0, v, h0, gh, tau):
+    """``tau = M0 v + C0 qd + G0 - Gamma_hat``: the common form of every model-based law here
+    (``v`` is the commanded acceleration; ``gh`` is zero without an observer)."""
+    matvec(M0, v, tau)
+    for i in range(v.shape[0]):
+        tau[i] += h0[i] - gh[i]

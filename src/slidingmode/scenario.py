@@ -18,7 +18,7 @@ from pathlib import Path
 import tomli_w
 
 from slidingmode._validate import ParameterError, joint_vector, nonnegative, positive
-from slidingmode.control import NFTSMC, SWITCHING_TYPES, NFTSManifold, Sign
+from slidingmode.control import LAWS
 from slidingmode.observers import NDOB, NoObserver
 from slidingmode.plants import (
     ParameterEvent,
@@ -102,6 +102,7 @@ class Scenario:
     reference: Reference
     controllers: tuple[ControllerSpec, ...]
     metrics: MetricSettings = MetricSettings()
+    figure_controllers: tuple[str, ...] = ()  # Figs 2-7 show these (all if empty); extended/ shows all
 
     def controller(self, cid: str) -> ControllerSpec:
         for c in self.controllers:
@@ -169,18 +170,6 @@ def _parse_reference(t: dict) -> Reference:
     return _wrap("reference", Reference, tuple(joints))
 
 
-def _parse_switching(t: dict, path: str):
-    if not isinstance(t, dict) or "type" not in t:
-        raise ScenarioError(f"{path} must be a table with a 'type' ({sorted(SWITCHING_TYPES)}), got {t!r}")
-    kind = t["type"]
-    if kind not in SWITCHING_TYPES:
-        raise ScenarioError(f"{path}.type must be one of {sorted(SWITCHING_TYPES)}, got {kind!r}")
-    cls = SWITCHING_TYPES[kind]
-    names = set(cls.__dataclass_fields__)
-    _check_keys(t, path, {"type"}, names)
-    return _wrap(path, cls, **{k: v for k, v in t.items() if k != "type"})
-
-
 def _parse_observer(t: dict | None, path: str, n: int):
     if t is None:
         return NoObserver(n)
@@ -194,9 +183,6 @@ def _parse_observer(t: dict | None, path: str, n: int):
     raise ScenarioError(f"{path}.type must be 'ndob' or 'none', got {kind!r}")
 
 
-LAWS = {"nftsmc": "eq (8); with the robust sat of eq (26) and the NDOB of eq (36), eq (41)"}
-
-
 def _parse_controller(t: dict, i: int, n: int) -> ControllerSpec:
     path = f"controllers[{i}]"
     if not isinstance(t, dict):
@@ -204,27 +190,28 @@ def _parse_controller(t: dict, i: int, n: int) -> ControllerSpec:
     law = t.get("law")
     if law not in LAWS:
         raise ScenarioError(f"{path}.law must be one of {sorted(LAWS)}, got {law!r}")
-    common = {"id", "label", "law", "switching", "observer", "paper", "source"}
-    gains = {"K1", "K2", "alpha", "beta", "K", "H"}
-    _check_keys(t, path, {"id", "law"} | gains, common)
+    cls = LAWS[law]
+    common = {"label", "observer", "paper", "source"}
+    required, optional = cls.KEYS
+    _check_keys(t, path, {"id", "law"} | required, common | optional)
     cid = t["id"]
     if not isinstance(cid, str) or not cid.isidentifier():
         raise ScenarioError(f"{path}.id must be an identifier such as 'rnftsmc', got {cid!r}")
-    manifold = _wrap(path, NFTSManifold, *(joint_vector(f"{path}.{k}", t[k], n) for k in ("K1", "K2", "alpha", "beta")))
-    switching = _parse_switching(t["switching"], f"{path}.switching") if "switching" in t else Sign()
-    controller = _wrap(path, NFTSMC, manifold, joint_vector(f"{path}.K", t["K"], n),
-                       joint_vector(f"{path}.H", t["H"], n), switching)
+    controller = _wrap(path, cls.from_table, {k: t[k] for k in required | optional if k in t}, n)
     observer = _parse_observer(t.get("observer"), f"{path}.observer", n)
     paper = t.get("paper", {})
     _check_keys(paper, f"{path}.paper", set(), {"iae", "itae"})
     piae = joint_vector(f"{path}.paper.iae", paper["iae"], n) if "iae" in paper else None
     pitae = joint_vector(f"{path}.paper.itae", paper["itae"], n) if "itae" in paper else None
-    return ControllerSpec(cid, str(t.get("label", cid)), controller, observer, piae, pitae,
-                          str(t.get("source", LAWS[law])))
+    label = str(t.get("label", controller.describe()))
+    if controller.reconstruction and "reconstruction" not in label.lower():
+        label += " (reconstruction)"
+    return ControllerSpec(cid, label, controller, observer, piae, pitae, str(t.get("source", cls.source)))
 
 
 def scenario_from_dict(d: dict, name: str = "scenario") -> Scenario:
-    top = {"name", "description", "simulation", "initial", "nominal", "plant", "reference", "controllers", "metrics"}
+    top = {"name", "description", "simulation", "initial", "nominal", "plant", "reference", "controllers", "metrics",
+           "figures"}
     _check_keys(d, "scenario", {"simulation", "initial", "nominal", "plant", "reference", "controllers"}, top)
     sim = d["simulation"]
     _check_keys(sim, "simulation", {"horizon"}, {"dt", "method", "control_period", "log_interval", "max_abs"})
@@ -260,8 +247,13 @@ def scenario_from_dict(d: dict, name: str = "scenario") -> Scenario:
     m = d.get("metrics", {})
     _check_keys(m, "metrics", set(), {"after", "convergence_tol", "reaching_tol"})
     metrics = _wrap("metrics", MetricSettings, **m)
+    figs = d.get("figures", {})
+    _check_keys(figs, "figures", set(), {"controllers"})
+    fig_ids = figs.get("controllers", [])
+    if not isinstance(fig_ids, list) or any(c not in ids for c in fig_ids):
+        raise ScenarioError(f"figures.controllers must list controller ids of this scenario ({ids}), got {fig_ids!r}")
     return Scenario(str(d.get("name", name)), str(d.get("description", "")), horizon, options, q0, qd0,
-                    nominal, plant, reference, specs, metrics)
+                    nominal, plant, reference, specs, metrics, tuple(fig_ids))
 
 
 def load_scenario(source: str | Path) -> Scenario:
@@ -309,15 +301,12 @@ def scenario_to_dict(sc: Scenario) -> dict:
                                   "sinusoids": [list(x) for x in j.sinusoids]} for j in sc.reference.joints]},
         "metrics": {"after": sc.metrics.after, "convergence_tol": sc.metrics.convergence_tol,
                     "reaching_tol": sc.metrics.reaching_tol},
+        "figures": {"controllers": list(sc.figure_controllers)},
         "controllers": [],
     }
     for c in sc.controllers:
-        law = c.controller
-        m = law.manifold
-        t = {"id": c.id, "label": c.label, "law": "nftsmc", "source": c.source,
-             "K1": list(m.K1), "K2": list(m.K2), "alpha": list(m.alpha), "beta": list(m.beta),
-             "K": list(law.K), "H": list(law.H), "switching": law.switching.to_dict(),
-             "observer": c.observer.to_dict()}
+        t = {"id": c.id, "label": c.label, "law": c.controller.law, "source": c.source,
+             **c.controller.table(), "observer": c.observer.to_dict()}
         paper = {}
         if c.paper_iae is not None:
             paper["iae"] = list(c.paper_iae)

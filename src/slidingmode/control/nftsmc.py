@@ -18,8 +18,17 @@ import numpy as np
 from numba import njit
 
 from slidingmode._validate import ParameterError, all_in_open, all_positive, joint_vector
-from slidingmode.control.switching import RobustSat, Sign, SwitchingFunction, powabs, sgn, switch
-from slidingmode.linalg import matvec
+from slidingmode.control.base import ControlLaw, as_array, check_switching
+from slidingmode.control.switching import (
+    RobustSat,
+    Sign,
+    SwitchingFunction,
+    powabs,
+    sgn,
+    switch,
+    switching_from_table,
+)
+from slidingmode.linalg import finish_torque
 
 
 @njit(forceinline=True, cache=True)
@@ -59,13 +68,11 @@ def nftsmc_law(t, q, qd, qr, qdr, qddr, M0, h0, gh, xc, p, tau, s, dxc, diag, wo
     v = work
     for i in range(n):
         s[i], v[i] = nftsm_terms(q[i] - qr[i], qd[i] - qdr[i], p[i], p[n + i], p[2 * n + i], p[3 * n + i])
-    sw = tau  # tau is free until the matvec below
+    sw = tau  # tau is free until finish_torque
     switch(s, p, 6 * n, sw)
     for i in range(n):
         v[i] += qddr[i] - (p[4 * n + i] * s[i] + p[5 * n + i] * sw[i])
-    matvec(M0, v, tau)
-    for i in range(n):
-        tau[i] += h0[i] - gh[i]
+    finish_torque(M0, v, h0, gh, tau)
 
 
 @dataclass(frozen=True)
@@ -101,6 +108,15 @@ class NFTSManifold:
     def pack(self) -> list[float]:
         return [*self.K1, *self.K2, *self.alpha, *self.beta]
 
+    KEYS = ("K1", "K2", "alpha", "beta")
+
+    def table(self) -> dict:
+        return {k: list(getattr(self, k)) for k in self.KEYS}
+
+    @classmethod
+    def from_table(cls, t: dict, n: int) -> NFTSManifold:
+        return cls(*(joint_vector(k, t[k], n) for k in cls.KEYS))
+
     def __call__(self, e, ed) -> np.ndarray:
         s = np.empty(self.n_joints)
         nftsm_surface(np.asarray(e, float), np.asarray(ed, float), np.array(self.pack()), s)
@@ -108,9 +124,9 @@ class NFTSManifold:
 
 
 @dataclass(frozen=True)
-class NFTSMC:
+class NFTSMC(ControlLaw):
     """Nonsingular fast terminal sliding-mode control, eq (8); with :class:`RobustSat` and an
-    NDOB it is the paper's RNFTSMC, eq (41).
+    NDOB it is the paper's RNFTSMC, eq (41); with :class:`BoundaryLayerSat`, eq (25).
 
     ``K`` (``k_i > 0``) and ``H`` (``eta_i > 0``) are the switching gains of eq (7).
     """
@@ -121,9 +137,11 @@ class NFTSMC:
     switching: SwitchingFunction = field(default_factory=Sign)
 
     kernel = nftsmc_law
-    n_state = 0
-    n_diag = 0
-    work_size = 1  # times n
+    law = "nftsmc"
+    title = "NFTSMC"
+    source = "Sun (2022), eqs (4), (8); eq (41) with the robust sat (26) and the NDOB (36)"
+    equations = "4, 8, 25, 26, 41"
+    KEYS = ({"K1", "K2", "alpha", "beta", "K", "H"}, {"switching"})
 
     def __post_init__(self):
         n = self.manifold.n_joints
@@ -131,8 +149,7 @@ class NFTSMC:
         object.__setattr__(self, "H", joint_vector("H", self.H, n))
         all_positive("K", self.K)
         all_positive("H", self.H)
-        if not isinstance(self.switching, SwitchingFunction):
-            raise ParameterError(f"switching must be a SwitchingFunction, got {self.switching!r}")
+        check_switching(self.switching)
 
     @classmethod
     def sun2022(cls, switching: SwitchingFunction | None = None) -> NFTSMC:
@@ -149,7 +166,12 @@ class NFTSMC:
         return self.manifold.n_joints
 
     def pack(self) -> np.ndarray:
-        return np.concatenate([self.manifold.pack(), self.K, self.H, self.switching.pack()]).astype(np.float64)
+        return as_array(self.manifold.pack(), self.K, self.H, self.switching.pack())
 
-    def initial_state(self, q0, qd0) -> np.ndarray:
-        return np.zeros(0)
+    def table(self) -> dict:
+        return {**self.manifold.table(), "K": list(self.K), "H": list(self.H), "switching": self.switching.to_dict()}
+
+    @classmethod
+    def from_table(cls, t: dict, n: int) -> NFTSMC:
+        sw = switching_from_table(t["switching"]) if "switching" in t else Sign()
+        return cls(NFTSManifold.from_table(t, n), joint_vector("K", t["K"], n), joint_vector("H", t["H"], n), sw)

@@ -69,9 +69,17 @@ def switch(s, p, o, out):
     elif code == TANH:
         for i in range(n):
             out[i] = math.tanh(s[i] / p[o + 1])
-    else:  # FRACTION
-        for i in range(n):
-            out[i] = s[i] / (abs(s[i]) + p[o + 1])
+    else:  # FRACTION: s_i / (|s_i| + delta), or S / (||S|| + delta) on the vector norm
+        if p[o + 4] != 0.0:
+            for i in range(n):
+                out[i] = s[i] / (abs(s[i]) + p[o + 1])
+        else:
+            norm = 0.0
+            for i in range(n):
+                norm += s[i] * s[i]
+            norm = math.sqrt(norm)
+            for i in range(n):
+                out[i] = s[i] / (norm + p[o + 1])
 
 
 class SwitchingFunction:
@@ -170,17 +178,20 @@ class Tanh(SwitchingFunction):
 
 @dataclass(frozen=True)
 class Fraction(SwitchingFunction):
-    """``s / (|s| + delta)``, smooth."""
+    """``s_i / (|s_i| + delta)`` per joint, smooth; ``elementwise=False`` gives the vector form
+    ``S / (||S|| + delta)`` (the switching term of the Yang & Yang 2011 reconstruction)."""
 
     delta: float = 1e-3
+    elementwise: bool = True
     code = FRACTION
     id = "fraction"
 
     def __post_init__(self):
         object.__setattr__(self, "delta", positive("switching.delta", self.delta))
+        _check_bool("switching.elementwise", self.elementwise)
 
     def _params(self):
-        return (self.delta, 0.0, 0.0, 0.0)
+        return (self.delta, 0.0, 0.0, float(self.elementwise))
 
 
 SWITCHING_TYPES: dict[str, type[SwitchingFunction]] = {
@@ -191,3 +202,19 @@ SWITCHING_TYPES: dict[str, type[SwitchingFunction]] = {
 def _check_bool(name: str, v) -> None:
     if not isinstance(v, bool):
         raise ParameterError(f"{name} must be true or false, got {v!r}")
+
+
+def switching_from_table(t) -> SwitchingFunction:
+    """``{type = "robust_sat", rho = 1, ...}`` -> :class:`RobustSat` etc., every key checked."""
+    if not isinstance(t, dict) or "type" not in t:
+        raise ParameterError(f"switching must be a table with a 'type' ({sorted(SWITCHING_TYPES)}), got {t!r}")
+    kind = t["type"]
+    if kind not in SWITCHING_TYPES:
+        raise ParameterError(f"switching.type must be one of {sorted(SWITCHING_TYPES)}, got {kind!r}")
+    cls = SWITCHING_TYPES[kind]
+    names = set(cls.__dataclass_fields__)
+    unknown = set(t) - names - {"type"}
+    if unknown:
+        raise ParameterError(f"switching: unknown key(s) {sorted(unknown)} for type {kind!r}; known keys: "
+                             f"{', '.join(sorted(names)) or '(none)'}")
+    return cls(**{k: v for k, v in t.items() if k != "type"})

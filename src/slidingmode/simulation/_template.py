@@ -2,13 +2,13 @@
 the component imports and sizes and writes the result as a module numba can cache.
 
 Speed rules (measured, see ``shared/specs/engine.md`` and ``benchmarks/``): the hot path creates
-no array views and passes no reference-counted arrays (buffers are borrowed views, see
-``_borrow``); components are ``forceinline=True``, so LLVM (not numba's IR inliner, which copies
-and re-types every inlined body and made a cold compile take 25 s) merges them into the stage
-evaluation ``_eval`` and the trigonometry shared by the true and the nominal plant is computed
-once. The RK loop calls ``_eval`` from one site; the step-boundary evaluation (logging, sampled
-control), which runs every few steps, calls a non-inlined copy. Both are called with run-time
-(not literal) flags so that each compiles once.
+no array views and passes no reference-counted arrays (buffers are borrowed views of fixed
+shape, see ``_borrow``); components are ``forceinline=True``, so LLVM (not numba's IR inliner,
+which copies and re-types every inlined body and made a cold compile take 25 s) merges them
+into the stage evaluation ``_eval``, itself inlined at its call sites (the RK stage and the
+step-boundary evaluation for logging and sampled control). One dispatcher, called with
+run-time (not literal) flags, compiles once; a second, non-inlined copy for the boundary was
+measured slower to compile (7-9 s against 5-6 s per new law) and no faster to run.
 """
 
 HEADER = '''\
@@ -86,7 +86,7 @@ _eval = njit(forceinline=True, cache=True)(_eval_py)
 def _keep_alive(owners):
     """A real use of every buffer owner, so none is freed while its borrowed view is live."""
     return len(owners)
-_eval_boundary = _eval
+_eval_boundary = _eval  # see the module docstring
 
 
 @njit(cache=True)

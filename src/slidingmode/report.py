@@ -1,0 +1,224 @@
+"""``report.md``: Table 1 against the paper, the paper's qualitative claims checked against our
+metrics, and the paper's bounds against our runs. Every verdict is computed from results here;
+nothing is written by hand.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from slidingmode import theory
+from slidingmode.control import Sign
+
+PAPER_THREE = ("rnftsmc", "yang2011", "boukattaya2018")
+THEORY_S_TOL = 1e-4  # ||S||: above the O(H dt) chattering of a sign switch at dt = 1e-4
+THEORY_E_TOL = 1e-4  # rad
+THEORY_WINDOW = 2.0  # s: the regions of eqs (35)/(45) are compared with sup ||S|| over t >= this
+
+
+@dataclass(frozen=True)
+class Claim:
+    """One of the paper's statements, its verdict and the numbers behind it."""
+
+    source: str
+    statement: str
+    holds: bool | None  # None: the run cannot decide it (e.g. it ends before the load step)
+    evidence: str
+
+    @property
+    def verdict(self) -> str:
+        return "cannot be checked on this run" if self.holds is None else ("holds" if self.holds else "does not hold")
+
+
+def _v(x) -> str:
+    x = np.atleast_1d(np.asarray(x, dtype=float))
+    return " / ".join(f"{v:.4g}" for v in x)
+
+
+def _argbest(values: dict[str, np.ndarray], joint: int, largest: bool = False) -> str | None:
+    keys = list(values)
+    vals = np.array([values[k][joint] for k in keys], dtype=float)
+    if np.isnan(vals).any():
+        return None
+    return keys[int(np.argmax(vals) if largest else np.argmin(vals))]
+
+
+def _all_equal(found: list, want: str) -> bool | None:
+    return None if None in found else all(f == want for f in found)
+
+
+def check_claims(metrics: dict[str, dict], steady_window: tuple[float, float] | None = None) -> list[Claim]:
+    """The claims of Section 4 for the paper's three controllers, from their metrics."""
+    ids = [c for c in PAPER_THREE if c in metrics]
+    if len(ids) < 3:
+        return []
+    m = {c: metrics[c] for c in ids}
+    n = len(m[ids[0]]["iae"])
+    claims = []
+
+    def per_joint(key, largest=False):
+        return [_argbest({c: m[c][key] for c in ids}, j, largest) for j in range(n)]
+
+    def table(key):
+        return "; ".join(f"{c} {_v(m[c][key])}" for c in ids)
+
+    best_after = per_joint("max_abs_error_after")
+    worst_after = per_joint("max_abs_error_after", largest=True)
+    claims.append(Claim(
+        "Section 4, Figs 4-5",
+        "after the load step RNFTSMC has the smallest overshoot, [28] the largest",
+        None if None in best_after + worst_after
+        else _all_equal(best_after, "rnftsmc") and _all_equal(worst_after, "boukattaya2018"),
+        f"max |e| after the load step (rad, joint 1 / 2): {table('max_abs_error_after')}",
+    ))
+    claims.append(Claim(
+        "Section 4, Figs 4-5",
+        "[27] responds smoothly but keeps a small steady-state error (larger than RNFTSMC's)",
+        bool(np.all(m["yang2011"]["steady_error"] > m["rnftsmc"]["steady_error"])),
+        f"max |e| over the last 2 s (rad): {table('steady_error')}",
+    ))
+    chat = {c: m[c]["chattering_index"] for c in ids}
+    claims.append(Claim(
+        "Section 4, Fig 6",
+        "RNFTSMC and [27] chatter less than [28]",
+        bool(np.all(chat["boukattaya2018"] > np.maximum(chat["rnftsmc"], chat["yang2011"]))),
+        f"chattering index (N m/s, total variation of tau per second on a 1 kHz grid): {table('chattering_index')}",
+    ))
+    reach = {c: m[c]["reaching_time"] for c in ids}
+    claims.append(Claim(
+        "Section 4, Fig 7",
+        "RNFTSMC converges fastest (sliding manifold)",
+        min(reach, key=lambda c: (math.inf if math.isnan(reach[c]) else reach[c])) == "rnftsmc"
+        and not math.isnan(reach["rnftsmc"]),
+        "reaching time (s; ||S|| stays below the scenario's reaching_tol; nan = never): "
+        + "; ".join(f"{c} {reach[c]:.4g}" for c in ids),
+    ))
+    for key, name in (("iae", "IAE"), ("itae", "ITAE")):
+        best = per_joint(key)
+        claims.append(Claim(
+            "Section 4, Table 1",
+            f"RNFTSMC has the lowest {name} on both joints",
+            _all_equal(best, "rnftsmc"),
+            f"{name} (joint 1 / 2): {table(key)}",
+        ))
+    return claims
+
+
+def steady_error(r, window: float = 2.0) -> np.ndarray:
+    """``max |e_i|`` over the last ``window`` seconds."""
+    return np.abs(r.e[r.t >= r.t[-1] - window]).max(axis=0)
+
+
+def _pct(a, b) -> str:
+    return f"{100 * (a - b) / b:+.1f} %" if b else ""
+
+
+def theory_section(sc, results: dict, truns: dict, base_id: str = "rnftsmc") -> tuple[list[str], dict]:
+    """Markdown lines and numbers comparing eqs (14), (15), (35), (45) with the runs."""
+    base = sc.controller(base_id).controller
+    sign = replace(base, switching=Sign())
+    out, nums = [], {}
+    rb = theory.reaching_time_bound(sign, truns["nominal"], THEORY_S_TOL)
+    nums["eq14"] = rb
+    out += [
+        "### Reaching time, eq (14), nominal case",
+        f"NFTSMC (eq 8, sign, Section 4 gains) on the nominal plant (no friction, disturbance or load step). "
+        f"V(0) = {rb['V0']:.4g}. Simulated reaching time (||S|| stays below {THEORY_S_TOL:g}; log resolution 1 ms): "
+        f"**{rb['simulated']:.4g} s**.",
+        f"- with |edot| frozen at its initial value (rho1 = {rb['rho1_frozen']:.4g}, rho2 = {rb['rho2_frozen']:.4g}): "
+        f"bound {rb['bound_edot_frozen']:.4g} s -- **{'holds' if rb['holds_frozen'] else 'does not hold'}**;",
+        f"- with the smallest |edot_i| the run passes through before reaching ({_v(rb['min_abs_edot_before_reaching'])}): "
+        f"bound {rb['bound_along_run']:.4g} s -- "
+        f"**{'holds' if rb['simulated'] <= rb['bound_along_run'] else 'does not hold'}**.",
+        "The bound depends on |edot|^(beta-1), which vanishes wherever edot_i crosses zero; it is a bound only "
+        "for the smallest |edot| along the trajectory, which the paper does not give and which makes it "
+        "infinite (not computable) on any trajectory through edot_i = 0.",
+        "",
+    ]
+    rows = theory.settling_comparison(sign, truns["nominal"], THEORY_S_TOL, THEORY_E_TOL)
+    nums["eq15"] = rows
+    out += ["### Settling along the manifold, eq (15)",
+            f"From the simulated reaching time to |e_i| < {THEORY_E_TOL:g} rad (eq 15 integrated from |e_i(t_r)| down "
+            "to that tolerance; to 0 in the last column).", "",
+            "| joint | t_r (s) | e_i(t_r) (rad) | eq (15) to tol (s) | simulated (s) | diff | eq (15) to 0 (s) |",
+            "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        out.append(f"| {r['joint']} | {r['t_reach']:.4g} | {r['e_at_reach']:.4g} | {r['eq15_to_tol']:.4g} | "
+                   f"{r['simulated']:.4g} | {_pct(r['simulated'], r['eq15_to_tol'])} | {r['eq15_to_zero']:.4g} |")
+    out.append("")
+    for key, run, eq, what in (("eq35", truns["no_observer"], "35", "D"), ("eq45", results.get(base_id), "45", "d")):
+        if run is None:
+            continue
+        mb = theory.measured_bounds(run, sc.nominal, THEORY_WINDOW)
+        reg = theory.convergence_region(base, mb["M0_inv_norm"], mb[what])
+        holds = mb["sup_S"] <= reg["region"]
+        nums[key] = {**mb, **reg, "holds": bool(holds)}
+        label = "without the observer (robust sat only)" if eq == "35" else "with the NDOB (RNFTSMC)"
+        o2 = (f"{reg['omega2']:.4g}" if not math.isnan(reg["omega2"])
+              else f"not computable (the logarithm's argument is {reg['omega2_log_argument']:.3g} <= 0)")
+        out += [f"### Convergence region, eq ({eq}), {label}",
+                f"Measured over t >= {THEORY_WINDOW:g} s: {what} = {mb[what]:.4g} (sup of "
+                f"{'||Gamma||' if what == 'D' else '||Gamma - Gamma_hat||'}), sup ||M0^-1|| = {mb['M0_inv_norm']:.4g}. "
+                f"Omega1 = {reg['omega1']:.4g}, Omega2 = {o2}; region ||S|| <= {reg['region']:.4g}. "
+                f"Simulated sup ||S|| = {mb['sup_S']:.4g}: **{'holds' if holds else 'does not hold'}**.", ""]
+    return out, nums
+
+
+def render(run, truns: dict | None = None) -> str:
+    """The whole report as Markdown."""
+    sc = run.scenario
+    allm = {cid: {**m, "steady_error": steady_error(run.results[cid])} for cid, m in run.metrics.items()}
+    lines = [f"# Reproduction report: {sc.name}", "", sc.description, "",
+             "Generated by `slidingmode reproduce`; every number and verdict below is computed from this run.", "",
+             "## Table 1", "",
+             "| controller | joint | IAE | paper | diff | ITAE | paper | diff |", "|---|---|---|---|---|---|---|---|"]
+    for spec in sc.controllers:
+        if spec.id not in allm:
+            continue
+        m = allm[spec.id]
+        for j in range(len(m["iae"])):
+            pi = spec.paper_iae[j] if spec.paper_iae else None
+            pt = spec.paper_itae[j] if spec.paper_itae else None
+            diff_iae = "" if pi is None else _pct(m["iae"][j], pi)
+            diff_itae = "" if pt is None else _pct(m["itae"][j], pt)
+            lines.append(f"| {spec.label} | {j + 1} | {m['iae'][j]:.4f} | {'' if pi is None else pi} | {diff_iae} | "
+                         f"{m['itae'][j]:.4f} | {'' if pt is None else pt} | {diff_itae} |")
+    recon = [s for s in sc.controllers if s.controller.reconstruction and s.id in allm]
+    if recon:
+        lines += ["", "### Reconstructions", ""]
+        for s in recon:
+            lines.append(f"- **{s.label}**: {s.source}. {type(s.controller).__doc__.strip().splitlines()[0]}")
+        lines.append("The texts of [27] and [28] are not available to us, so their rows compare a reconstruction "
+                     "with the paper's numbers: a gap says how far the reconstruction is from what Sun ran, not "
+                     "that the paper is wrong.")
+    lines += ["", "## The paper's claims (Section 4) against our metrics", "",
+              "Verdicts that involve [27] or [28] compare RNFTSMC with our reconstructions of them.", ""]
+    claims = check_claims(allm)
+    if not claims:
+        lines.append(f"(needs the controllers {', '.join(PAPER_THREE)})")
+    for c in claims:
+        lines.append(f"- **{c.verdict}** -- {c.statement} ({c.source}). {c.evidence}.")
+    tsmc = [s for s in sc.controllers if s.controller.law == "tsmc" and s.id in run.results]
+    if tsmc:
+        lines += ["", "## The singularity of conventional TSMC (Remark 1)", ""]
+        for s in tsmc:
+            dg = run.results[s.id].diagnostics
+            ref = "nftsmc" if "nftsmc" in allm else None
+            lines.append(
+                f"- {s.label}: the guard |e_i| >= {dg['guard_e_floor']:g} acted at {dg['guard_evaluations']} stage "
+                f"evaluations (joint 1 / 2), first at t = {dg['guard_first_time']} s; peak torque after t = 1 s "
+                f"{_v(peak_torque_after(run.results[s.id], 1.0))} N m"
+                + (f" against {_v(peak_torque_after(run.results[ref], 1.0))} N m for NFTSMC on the same run, "
+                   "whose |e|^(alpha-1) (alpha > 1) has no singularity." if ref else "."))
+    if truns:
+        lines += ["", "## Theory against simulation", ""]
+        sec, _ = theory_section(sc, run.results, truns)
+        lines += sec
+    return "\n".join(lines) + "\n"
+
+
+def peak_torque_after(r, t0: float) -> np.ndarray:
+    return np.abs(r.tau[r.t >= t0]).max(axis=0)
