@@ -1,8 +1,9 @@
-"""Command line: ``slidingmode reproduce|run|scenario show``."""
+"""Command line: ``slidingmode reproduce|run|bench|scenario show``."""
 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 
@@ -36,6 +37,11 @@ def main(argv: list[str] | None = None) -> int:
     rn.add_argument("--out", required=True)
     rn.add_argument("--no-figures", action="store_true")
     rn.add_argument("--controller", action="append")
+    bp = sub.add_parser("bench", help="time one run of a scenario's controller (min and median of N, once compiled)")
+    bp.add_argument("scenario", nargs="?", default="sun2022", help="built-in name or TOML file (default sun2022)")
+    bp.add_argument("--controller", help="controller id (default rnftsmc)")
+    bp.add_argument("--repeat", type=int, default=10)
+    bp.add_argument("--json", action="store_true", help="print one JSON object instead of text")
     sp = sub.add_parser("scenario", help="inspect built-in scenarios")
     ssub = sp.add_subparsers(dest="scmd", required=True)
     sh = ssub.add_parser("show", help="print the fully resolved TOML of a scenario")
@@ -44,6 +50,12 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.cmd == "scenario":
             sys.stdout.write(dump_toml(load_scenario(args.scenario)))
+            return 0
+        if args.cmd == "bench":
+            from slidingmode.bench import bench, format_bench
+
+            b = bench(load_scenario(args.scenario), args.controller, args.repeat)
+            print(json.dumps(b) if args.json else format_bench(b))
             return 0
         source = args.scenario if args.cmd == "reproduce" else args.file
         return _run(source, args.out, not args.no_figures, args.controller)

@@ -18,7 +18,7 @@ import numpy as np
 from slidingmode import metrics as mt
 from slidingmode.io import atomic_path, write_text
 from slidingmode.scenario import Scenario, dump_toml, scenario_to_dict
-from slidingmode.simulation import SimulationResult, simulate
+from slidingmode.simulation import Job, SimulationResult, simulate_many
 
 
 @dataclass
@@ -37,23 +37,27 @@ class ScenarioRun:
         return {cid: mt.all_metrics(r, m.after, m.convergence_tol, m.reaching_tol) for cid, r in self.results.items()}
 
 
-def run_scenario(sc: Scenario, controllers: list[str] | None = None, theory: bool = False) -> ScenarioRun:
+def run_scenario(sc: Scenario, controllers: list[str] | None = None, theory: bool = False,
+                 workers: int | None = None) -> ScenarioRun:
     """Simulate every controller of ``sc`` (or those listed) on the scenario's true plant; with
-    ``theory``, also the runs the paper's bounds need (if the scenario has an ``rnftsmc``)."""
+    ``theory``, also the runs the paper's bounds need (if the scenario has an ``rnftsmc``).
+    The runs are independent and go through :func:`~slidingmode.simulation.simulate_many`
+    (``workers`` processes, default one per core; results do not depend on the count)."""
     specs = sc.controllers if controllers is None else [sc.controller(c) for c in controllers]
+    jobs = [Job(sc.plant, sc.nominal, s.controller, sc.reference, sc.q0, sc.qd0, sc.horizon, s.observer, sc.options)
+            for s in specs]
+    extra = {}
+    if theory and any(c.id == "rnftsmc" for c in sc.controllers):
+        from slidingmode.theory import theory_jobs
+
+        extra = theory_jobs(sc)
+    outs = simulate_many([*jobs, *extra.values()], workers=workers)
     config = scenario_to_dict(sc)
     results = {}
-    for spec in specs:
-        r = simulate(sc.plant, sc.nominal, spec.controller, sc.reference, q0=sc.q0, qd0=sc.qd0,
-                     horizon=sc.horizon, observer=spec.observer, options=sc.options)
+    for spec, r in zip(specs, outs, strict=False):
         r.config = {"scenario": config, "controller": spec.id, "label": spec.label}
         results[spec.id] = r
-    truns = {}
-    if theory and any(c.id == "rnftsmc" for c in sc.controllers):
-        from slidingmode.theory import theory_runs
-
-        truns = theory_runs(sc)
-    return ScenarioRun(sc, results, truns)
+    return ScenarioRun(sc, results, dict(zip(extra, outs[len(jobs):], strict=True)))
 
 
 def _fmt(x) -> str:
@@ -183,12 +187,14 @@ def write_outputs(run: ScenarioRun, out: str | Path, figures: bool = True) -> di
     write_text(paths["report"], render(run, run.theory))
     if figures:
         from slidingmode.plotting import paper_figures
+        from slidingmode.simulation.batch import default_workers
 
         ran = list(run.results)
         main = [c for c in run.scenario.figure_controllers if c in ran] or ran
-        paths.update(paper_figures(run, out, main))
+        w = default_workers()
+        paths.update(paper_figures(run, out, main, workers=w))
         if set(ran) - set(main):
             ext = out / "extended"
             ext.mkdir(exist_ok=True)
-            paths.update({f"extended/{k}": v for k, v in paper_figures(run, ext, ran).items()})
+            paths.update({f"extended/{k}": v for k, v in paper_figures(run, ext, ran, workers=w).items()})
     return paths

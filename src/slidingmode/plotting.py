@@ -1,15 +1,24 @@
-"""Figures 2-7 of the paper from results (never re-runs anything)."""
+"""Figures 2-7 of the paper from results (never re-runs anything).
+
+Long logs are drawn through a min/max envelope (:func:`envelope`): per bin of samples the
+smallest and the largest value, in time order, so peaks and chattering bands look as in the
+full log while a 20 s run at 1 ms draws ~4 000 points per line instead of 20 001.
+"""
 
 from __future__ import annotations
 
+import multiprocessing
 from pathlib import Path
 
 import matplotlib
+import numpy as np
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 from slidingmode.io import atomic_path  # noqa: E402
+
+CLIP_AFTER = 0.5  # s: Fig 6's y range is that of the torques after this time
 
 FIGURES = {
     "fig2": ("Position tracking", "q", "$q_{%d}$ (rad)", True),
@@ -21,6 +30,22 @@ FIGURES = {
 }
 
 
+def envelope(t: np.ndarray, y: np.ndarray, max_points: int = 4000) -> tuple[np.ndarray, np.ndarray]:
+    """``(t, y)`` reduced to at most ~``max_points`` points that keep each bin's min and max."""
+    n = t.shape[0]
+    bins = max_points // 2
+    if n <= max_points:
+        return t, y
+    size = -(-n // bins)
+    idx = np.arange(size * bins).reshape(bins, size)
+    idx = np.minimum(idx, n - 1)  # the last bin repeats the final sample
+    vals = y[idx]
+    lo = idx[np.arange(bins), np.argmin(vals, axis=1)]
+    hi = idx[np.arange(bins), np.argmax(vals, axis=1)]
+    keep = np.unique(np.concatenate([lo, hi, [0, n - 1]]))
+    return t[keep], y[keep]
+
+
 def figure(run, key: str, controllers: list[str] | None = None):
     """Draw one of the paper's Figs 2-7; returns ``(fig, axes)``."""
     title, name, ylabel, with_ref = FIGURES[key]
@@ -28,17 +53,25 @@ def figure(run, key: str, controllers: list[str] | None = None):
     first = run.results[ids[0]]
     n = first.n_joints
     events = [e.time for e in run.scenario.plant.events]
-    fig, axes = plt.subplots(n, 1, figsize=(7.0, 2.6 * n), sharex=True, constrained_layout=True)
+    fig, axes = plt.subplots(n, 1, figsize=(7.0, 2.6 * n), sharex=True)
+    fig.subplots_adjust(left=0.11, right=0.98, top=0.94, bottom=0.09, hspace=0.12)
     axes = [axes] if n == 1 else list(axes)
     for j, ax in enumerate(axes):
         if with_ref:
             ref = first.q_ref if name == "q" else first.qd_ref
-            ax.plot(first.t, ref[:, j], "k--", lw=1.2, label="reference")
+            ax.plot(*envelope(first.t, ref[:, j]), "k--", lw=1.2, label="reference")
         for cid in ids:
             r = run.results[cid]
-            ax.plot(r.t, getattr(r, name)[:, j], lw=0.9, label=r.config.get("label", cid))
+            ax.plot(*envelope(r.t, getattr(r, name)[:, j]), lw=0.9, label=r.config.get("label", cid))
         for te in events:
             ax.axvline(te, color="0.5", ls=":", lw=1)
+        if name == "tau":  # initial peaks (up to 1e3-1e4 N m for some laws) would flatten everything else
+            late = [getattr(run.results[c], name)[run.results[c].t >= CLIP_AFTER, j] for c in ids]
+            lo, hi = min(v.min() for v in late), max(v.max() for v in late)
+            pad = 0.1 * (hi - lo) or 1.0
+            ax.set_ylim(lo - pad, hi + pad)
+            ax.text(0.01, 0.02, f"y range of t >= {CLIP_AFTER:g} s; peaks: max_abs_torque in metrics.csv",
+                    transform=ax.transAxes, fontsize=6, color="0.4")
         ax.set_ylabel(ylabel % (j + 1))
         ax.grid(alpha=0.3)
         if events and not with_ref:
@@ -48,7 +81,7 @@ def figure(run, key: str, controllers: list[str] | None = None):
             for cid in ids:
                 r = run.results[cid]
                 m = (r.t >= te - 0.2) & (r.t <= te + 2.0)
-                ins.plot(r.t[m], getattr(r, name)[m, j], lw=0.8)
+                ins.plot(*envelope(r.t[m], getattr(r, name)[m, j]), lw=0.8)
             ins.axvline(te, color="0.5", ls=":", lw=1)
             ins.tick_params(labelsize=7)
             ins.set_title(f"after t = {te:g} s", fontsize=7)
@@ -58,15 +91,33 @@ def figure(run, key: str, controllers: list[str] | None = None):
     return fig, axes
 
 
-def paper_figures(run, out: str | Path, controllers: list[str] | None = None) -> dict[str, Path]:
-    out = Path(out)
+_JOB: tuple = ()
+
+
+def _draw(key: str) -> dict[str, Path]:
+    run, out, controllers, formats = _JOB
+    fig, _ = figure(run, key, controllers)
     paths = {}
-    for key in FIGURES:
-        fig, _ = figure(run, key, controllers)
-        for ext in ("png", "pdf"):
-            p = out / f"{key}.{ext}"
-            with atomic_path(p) as tmp:
-                fig.savefig(tmp, format=ext, dpi=150)
-            paths[f"{key}.{ext}"] = p
-        plt.close(fig)
+    for ext in formats:
+        p = out / f"{key}.{ext}"
+        with atomic_path(p) as tmp:
+            fig.savefig(tmp, format=ext, dpi=150)
+        paths[f"{key}.{ext}"] = p
+    plt.close(fig)
     return paths
+
+
+def paper_figures(run, out: str | Path, controllers: list[str] | None = None, formats=("png", "pdf"),
+                  workers: int = 1) -> dict[str, Path]:
+    """Write Figs 2-7 as ``out/figK.{png,pdf}``; ``workers > 1`` draws them in forked processes."""
+    global _JOB
+    _JOB = (run, Path(out), controllers, tuple(formats))
+    try:
+        if workers > 1:
+            with multiprocessing.get_context("fork").Pool(workers) as pool:
+                parts = pool.map(_draw, list(FIGURES))
+        else:
+            parts = [_draw(k) for k in FIGURES]
+    finally:
+        _JOB = ()
+    return {k: v for part in parts for k, v in part.items()}

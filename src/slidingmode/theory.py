@@ -1,5 +1,5 @@
 """The paper's finite-time results evaluated on our own runs, for comparison with what the
-simulation does. Everything here takes results; :func:`theory_runs` makes the two extra runs the
+simulation does. Everything here takes results; :func:`theory_jobs` gives the two extra runs the
 bounds need (the nominal case of eq 14, and the robust sat without the observer of eq 35).
 
 - eq (14), reaching-time bound (nominal plant, ``Gamma = 0``):
@@ -30,7 +30,7 @@ from slidingmode import metrics as mt
 from slidingmode.control import NFTSMC, RobustSat, Sign
 from slidingmode.observers import NoObserver
 from slidingmode.plants import TruePlant
-from slidingmode.simulation import simulate
+from slidingmode.simulation import Job
 
 
 def _check_nftsmc(ctrl) -> NFTSMC:
@@ -129,17 +129,23 @@ def convergence_region(ctrl: NFTSMC, minv_norm: float, bound: float) -> dict:
     return {"omega1": omega1, "omega2": omega2, "omega2_log_argument": arg, "region": region}
 
 
-def theory_runs(sc, base_id: str = "rnftsmc") -> dict:
-    """The extra runs the bounds need, built from the scenario's ``base_id`` controller (an
-    NFTSMC with the robust sat):
+def theory_jobs(sc, base_id: str = "rnftsmc") -> dict:
+    """The extra runs the bounds need, as :class:`~slidingmode.simulation.Job` s, built from the
+    scenario's ``base_id`` controller (an NFTSMC with the robust sat):
 
     - ``nominal``: eq (8) with ``sign`` on the nominal plant, without friction, disturbance or
       events (the case of eq 14), no observer;
     - ``no_observer``: the ``base_id`` law without its observer on the scenario's true plant (eq 35).
     """
     base = _check_nftsmc(sc.controller(base_id).controller)
-    n = sc.nominal.n_joints
-    common = dict(q0=sc.q0, qd0=sc.qd0, horizon=sc.horizon, options=sc.options, observer=NoObserver(n))
-    nominal = simulate(TruePlant(sc.nominal), sc.nominal, replace(base, switching=Sign()), sc.reference, **common)
-    no_obs = simulate(sc.plant, sc.nominal, base, sc.reference, **common)
-    return {"nominal": nominal, "no_observer": no_obs}
+    none = NoObserver(sc.nominal.n_joints)
+    return {
+        "nominal": Job(TruePlant(sc.nominal), sc.nominal, replace(base, switching=Sign()), sc.reference,
+                       sc.q0, sc.qd0, sc.horizon, none, sc.options),
+        "no_observer": Job(sc.plant, sc.nominal, base, sc.reference, sc.q0, sc.qd0, sc.horizon, none, sc.options),
+    }
+
+
+def theory_runs(sc, base_id: str = "rnftsmc") -> dict:
+    """:func:`theory_jobs`, run in this process."""
+    return {k: job.run() for k, job in theory_jobs(sc, base_id).items()}

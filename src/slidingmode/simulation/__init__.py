@@ -1,5 +1,6 @@
-"""The compiled closed loop and its entry point :func:`simulate`."""
+"""The compiled closed loop, its entry point :func:`simulate` and batches :func:`simulate_many`."""
 
+from slidingmode.simulation.batch import Job, simulate_many
 from slidingmode.simulation.simulate import SimOptions, SimulationDivergedError, SimulationResult, simulate
 
-__all__ = ["SimOptions", "SimulationDivergedError", "SimulationResult", "simulate"]
+__all__ = ["Job", "SimOptions", "SimulationDivergedError", "SimulationResult", "simulate", "simulate_many"]

@@ -51,8 +51,9 @@ def _ref(kernel) -> tuple[str, str]:
     return func.__module__, func.__qualname__
 
 
-def loop_source(kernels: dict[str, object], n: int, nz: int, nc: int, ws: int) -> tuple[str, str]:
-    """Return ``(key, source)`` of the loop for these kernels and sizes."""
+def loop_source(kernels: dict[str, object], sizes: tuple[int, int, int, int]) -> tuple[str, str]:
+    """Return ``(key, source)`` of the loop for these kernels and sizes ``(n, nz, nc, ws)``."""
+    n, nz, nc, ws = sizes
     refs = {alias: _ref(k) for alias, k in sorted(kernels.items())}
     imports = "\n".join(f"from {mod} import {name} as {alias}" for alias, (mod, name) in refs.items())
     spec = repr((refs, n, nz, nc, ws, package_digest(), numba.__version__, _template.HEADER, _template.BODY))
@@ -61,9 +62,9 @@ def loop_source(kernels: dict[str, object], n: int, nz: int, nc: int, ws: int) -
     return key, src
 
 
-def compiled_loop(kernels: dict[str, object], n: int, nz: int, nc: int, ws: int):
+def compiled_loop(kernels: dict[str, object], sizes: tuple[int, int, int, int]):
     """The ``run`` dispatcher of the generated loop module (written once, atomically)."""
-    key, src = loop_source(kernels, n, nz, nc, ws)
+    key, src = loop_source(kernels, sizes)
     with _LOCK:
         if key in _LOADED:
             return _LOADED[key]

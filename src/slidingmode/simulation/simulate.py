@@ -103,6 +103,22 @@ class SimulationResult:
         return self.q.shape[1]
 
 
+def loop_spec(plant, nominal, controller, reference, observer) -> tuple[dict, tuple[int, int, int, int]]:
+    """The kernels and sizes ``(n, nz, nc, ws)`` that pick the compiled loop of a run."""
+    n = plant.n_joints
+    kernels = {
+        "true_dynamics": plant.model.kernel,
+        "nominal_dynamics": nominal.kernel,
+        "friction": plant.friction.kernel,
+        "disturbance": plant.disturbance.kernel,
+        "reference": reference.kernel,
+        "control_law": controller.kernel,
+        "observer_output": observer.output_kernel,
+        "observer_deriv": observer.deriv_kernel,
+    }
+    return kernels, (n, observer.n_state, controller.n_state, max(controller.work_size, 1) * n)
+
+
 def simulate(
     plant: TruePlant,
     nominal,
@@ -144,20 +160,10 @@ def simulate(
     models = plant.models()
     P_true = np.ascontiguousarray(np.stack([m.pack() for m in models]))
     event_steps = plant.event_steps(options.dt)
-    kernels = {
-        "true_dynamics": models[0].kernel,
-        "nominal_dynamics": nominal.kernel,
-        "friction": plant.friction.kernel,
-        "disturbance": plant.disturbance.kernel,
-        "reference": reference.kernel,
-        "control_law": controller.kernel,
-        "observer_output": observer.output_kernel,
-        "observer_deriv": observer.deriv_kernel,
-    }
-    nz, nc, nd = observer.n_state, controller.n_state, controller.n_diag
-    ws = max(controller.work_size, 1) * n
+    kernels, sizes = loop_spec(plant, nominal, controller, reference, observer)
+    nz, nd = observer.n_state, controller.n_diag
     t_build = time.perf_counter()
-    run = compiled_loop(kernels, n, nz, nc, ws)
+    run = compiled_loop(kernels, sizes)
     x0 = np.concatenate([q0, qd0, observer.initial_state(q0, qd0), controller.initial_state(q0, qd0)])
     nlog = nsteps // log_every + 1 + (1 if nsteps % log_every else 0)
     nx = x0.shape[0]

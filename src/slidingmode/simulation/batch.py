@@ -1,0 +1,118 @@
+"""Many closed-loop runs in one call, in parallel over the machine's cores.
+
+Each :class:`Job` is an independent ``simulate(...)`` call; :func:`simulate_many` runs them in a
+pool of forked worker processes and returns their outcomes in job order. A run is a pure
+function of its job (no random numbers, no shared state), so the outcomes are bit-identical for
+any worker count (tested). The compiled loops a batch needs are compiled, or loaded from the
+disk cache, once in the parent before the fork, so workers start with machine code in memory.
+
+``reduce`` maps a result to what the caller keeps (e.g. ``slidingmode.metrics.all_metrics``):
+it runs in the worker, so only the reduced value crosses the process boundary. It must be
+picklable (a module-level function). A job that diverges yields its
+:class:`SimulationDivergedError` as its outcome (with ``errors="return"``) or raises it.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, replace
+
+from slidingmode._validate import ParameterError
+from slidingmode.observers import NoObserver
+from slidingmode.simulation.compose import loop_source
+from slidingmode.simulation.simulate import SimOptions, SimulationDivergedError, loop_spec, simulate
+
+
+@dataclass(frozen=True)
+class Job:
+    """The arguments of one :func:`~slidingmode.simulation.simulate` call."""
+
+    plant: object
+    nominal: object
+    controller: object
+    reference: object
+    q0: tuple
+    qd0: tuple
+    horizon: float
+    observer: object = None
+    options: SimOptions | None = None
+
+    def run(self):
+        return simulate(self.plant, self.nominal, self.controller, self.reference, q0=self.q0, qd0=self.qd0,
+                        horizon=self.horizon, observer=self.observer, options=self.options)
+
+
+_JOBS: Sequence[Job] = ()
+_REDUCE: Callable | None = None
+_ERRORS = "raise"
+
+
+def _run_one(i: int):
+    try:
+        r = _JOBS[i].run()
+    except SimulationDivergedError as exc:
+        if _ERRORS == "raise":
+            raise
+        return exc
+    return r if _REDUCE is None else _REDUCE(r)
+
+
+def default_workers() -> int:
+    """The cores this process may use."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return os.cpu_count() or 1
+
+
+def _warm(jobs: Sequence[Job]) -> None:
+    """Compile (or load) each distinct loop once, here, before any fork: a one-step run."""
+    seen = set()
+    for job in jobs:
+        opts = job.options or SimOptions()
+        observer = job.observer or NoObserver(job.plant.n_joints)
+        key = loop_source(*loop_spec(job.plant, job.nominal, job.controller, job.reference, observer))[0]
+        if key in seen:
+            continue
+        seen.add(key)
+        short = replace(opts, log_interval=opts.dt)
+        try:
+            Job(job.plant, job.nominal, job.controller, job.reference, job.q0, job.qd0, opts.dt,
+                job.observer, short).run()
+        except SimulationDivergedError:
+            pass
+
+
+def simulate_many(jobs: Sequence[Job], *, workers: int | None = None, reduce: Callable | None = None,
+                  errors: str = "raise") -> list:
+    """Run every job; return ``reduce(result)`` (or the result) per job, in job order.
+
+    ``workers``: processes (default: the cores available; 1 runs in this process, no pool).
+    ``errors``: ``"raise"`` (default) re-raises the first divergence; ``"return"`` puts the
+    :class:`SimulationDivergedError` in that job's place.
+    """
+    global _JOBS, _REDUCE, _ERRORS
+    jobs = list(jobs)
+    for i, job in enumerate(jobs):
+        if not isinstance(job, Job):
+            raise ParameterError(f"jobs[{i}] must be a slidingmode.simulation.Job, got {type(job).__name__}")
+    if errors not in ("raise", "return"):
+        raise ParameterError(f"errors must be 'raise' or 'return', got {errors!r}")
+    workers = default_workers() if workers is None else workers
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ParameterError(f"workers must be an integer >= 1, got {workers!r}")
+    workers = min(workers, max(len(jobs), 1))
+    _JOBS, _REDUCE, _ERRORS = jobs, reduce, errors
+    try:
+        if workers == 1 or len(jobs) <= 1:
+            return [_run_one(i) for i in range(len(jobs))]
+        _warm(jobs)
+        ctx = multiprocessing.get_context("fork")  # workers inherit the jobs and the compiled loops
+        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+            chunk = max(1, len(jobs) // (4 * workers))
+            return list(pool.map(_run_one, range(len(jobs)), chunksize=chunk))
+    finally:
+        _JOBS, _REDUCE, _ERRORS = (), None, "raise"
