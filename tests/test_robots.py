@@ -1,0 +1,81 @@
+"""The compiled serial-chain kernel against Pinocchio, and the paper's arm three ways."""
+
+import numpy as np
+import pytest
+
+pin = pytest.importorskip("pinocchio")
+
+from slidingmode.linalg import solve_spd  # noqa: E402
+from slidingmode.plants import TwoLinkArm  # noqa: E402
+from slidingmode.robots import arm2_pinocchio, chain_from_pinocchio, load_robot, pinocchio_model  # noqa: E402
+
+
+def _models():
+    arm = TwoLinkArm()
+    return {
+        "arm2": (arm2_pinocchio(arm), chain_from_pinocchio(arm2_pinocchio(arm), "arm2")),
+        "panda": (pinocchio_model("panda"), load_robot("panda")),
+        "ur5": (pinocchio_model("ur5"), load_robot("ur5")),
+    }
+
+
+MODELS = _models()
+
+
+def _rel(a, b):
+    return np.abs(a - b).max() / max(np.abs(b).max(), 1e-300)
+
+
+@pytest.mark.parametrize("name", list(MODELS))
+def test_chain_kernel_matches_pinocchio(name):
+    model, chain = MODELS[name]
+    data = model.createData()
+    rng = np.random.default_rng(11)
+    n = chain.n_joints
+    assert n == model.nv == {"arm2": 2, "panda": 7, "ur5": 6}[name]
+    for _ in range(100):
+        q = rng.uniform(-np.pi, np.pi, n)
+        qd = rng.uniform(-3, 3, n)
+        tau = rng.uniform(-20, 20, n)
+        M = pin.crba(model, data, q)
+        M = np.triu(M) + np.triu(M, 1).T
+        h = pin.nonLinearEffects(model, data, q, qd)
+        qdd = pin.aba(model, data, q, qd, tau)
+        Mk, hk = chain.mass_matrix(q), chain.bias(q, qd)
+        assert _rel(Mk, M) < 1e-12
+        assert _rel(hk, h) < 1e-12
+        out = np.empty(n)
+        solve_spd(Mk, tau - hk, out)  # the loop's forward dynamics: M qdd = tau - h
+        assert _rel(out, qdd) < 1e-12
+
+
+def test_paper_arm_analytic_pinocchio_and_chain_agree():
+    arm = TwoLinkArm()
+    model, chain = MODELS["arm2"]
+    data = model.createData()
+    rng = np.random.default_rng(3)
+    for _ in range(100):
+        q = rng.uniform(-np.pi, np.pi, 2)
+        qd = rng.uniform(-3, 3, 2)
+        M = pin.crba(model, data, q)
+        M = np.triu(M) + np.triu(M, 1).T
+        h = pin.nonLinearEffects(model, data, q, qd)
+        assert _rel(arm.mass_matrix(q), M) < 1e-12
+        assert _rel(arm.bias(q, qd), h) < 1e-12
+        assert _rel(chain.mass_matrix(q), M) < 1e-12
+
+
+def test_payload_and_inertia_scale():
+    model, chain = MODELS["ur5"]
+    q = np.full(6, 0.3)
+    # +20 % on every inertia: M scales by 1.2 exactly (no armature on the UR5 model)
+    assert np.allclose(chain.scaled(1.2).mass_matrix(q), 1.2 * chain.mass_matrix(q), rtol=1e-12)
+    # a point payload at the last frame's origin: Pinocchio with the same mass appended agrees
+    m2 = model.copy()
+    m2.inertias[6] = m2.inertias[6] + pin.Inertia(2.0, np.zeros(3), np.zeros((3, 3)))
+    d2 = m2.createData()
+    M = pin.crba(m2, d2, q)
+    M = np.triu(M) + np.triu(M, 1).T
+    assert _rel(chain.with_params(payload_mass=2.0).mass_matrix(q), M) < 1e-12
+    with pytest.raises(ValueError, match=r"unknown parameter\(s\) \['m2'\]"):
+        chain.with_params(m2=3.0)
