@@ -45,3 +45,13 @@ def test_cache_hits_in_new_process_and_edits_recompile(tmp_path):
     third = _probe(src, cache)
     assert third["compiled"] and not third["cache_hit"]
     assert third["q"] != first["q"]
+    # edit a kernel that a component only reaches through another file (nftsmc -> linalg):
+    # numba's own per-function cache would keep serving the old inlined code here
+    g = src / "slidingmode" / "linalg.py"
+    text = g.read_text()
+    edited = text.replace("tau[i] += h0[i] - gh[i]", "tau[i] += 1.5 * h0[i] - gh[i]")
+    assert edited != text
+    g.write_text(edited)
+    fourth = _probe(src, cache)
+    assert fourth["compiled"] and not fourth["cache_hit"]
+    assert fourth["q"] != third["q"]

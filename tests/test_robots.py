@@ -79,3 +79,26 @@ def test_payload_and_inertia_scale():
     assert _rel(chain.with_params(payload_mass=2.0).mass_matrix(q), M) < 1e-12
     with pytest.raises(ValueError, match=r"unknown parameter\(s\) \['m2'\]"):
         chain.with_params(m2=3.0)
+
+
+@pytest.mark.parametrize("name", ["panda", "ur5"])
+def test_robot_scenario_loads_round_trips_and_rnftsmc_converges(name):
+    import tomllib
+
+    from slidingmode import metrics
+    from slidingmode.scenario import dump_toml, load_scenario, scenario_from_dict
+    from slidingmode.simulation import simulate
+
+    sc = load_scenario(name)
+    assert sc.nominal.n_joints == {"panda": 7, "ur5": 6}[name] and sc.nominal.inertia_scale == 1.2
+    text = dump_toml(sc)
+    assert dump_toml(scenario_from_dict(tomllib.loads(text), name)) == text
+    spec = sc.controller("rnftsmc")
+    r = simulate(sc.plant, sc.nominal, spec.controller, sc.reference, q0=sc.q0, qd0=sc.qd0, horizon=sc.horizon,
+                 observer=spec.observer, options=sc.options)
+    # converges despite +20 % inertia error, friction, disturbance and the 2 kg payload at t = 5 s
+    assert np.abs(r.e[r.t >= 9.0]).max() < 1e-3
+    assert metrics.max_abs_error(r, 5.0).max() < 0.05
+    # and the payload really acted: the NDOB's estimate of joint 2's lumped uncertainty moved
+    k = np.searchsorted(r.t, 5.0)
+    assert abs(r.gamma_hat[k + 500, 1] - r.gamma_hat[k - 1, 1]) > 1.0

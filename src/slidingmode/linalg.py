@@ -13,7 +13,7 @@ import numpy as np
 from numba import njit
 
 
-@njit(forceinline=True, cache=True)
+@njit(forceinline=True)
 def solve_spd(M, b, out):
     """Solve ``M x = b`` for a symmetric positive-definite ``M``; write ``x`` into ``out``.
 
@@ -33,7 +33,7 @@ def solve_spd(M, b, out):
         _cholesky_solve(M, b, out)
 
 
-@njit(cache=True)
+@njit
 def _cholesky_solve(M, b, out):
     n = b.shape[0]
     # L is stored row-major in a local buffer; n is small (<= ~10 joints).
@@ -61,10 +61,10 @@ def _cholesky_solve(M, b, out):
         out[i] = acc / L[i * n + i]
 
 
-@njit(forceinline=True, cache=True)
+@njit(forceinline=True)
 def matvec(M, v, out):
-    """``out = M @ v`` for a small dense matrix."""
-    n = v.shape[0]
+    """``out = M @ v`` for a small dense matrix (``v`` may be longer: a scratch buffer's head)."""
+    n = out.shape[0]
     for i in range(n):
         acc = 0.0
         for j in range(n):
@@ -72,7 +72,7 @@ def matvec(M, v, out):
         out[i] = acc
 
 
-@njit(forceinline=True, cache=True)
+@njit(forceinline=True)
 def sym_eigmin(M, work):
     """Smallest eigenvalue of a small symmetric matrix ``M`` (so ``||M^-1||_2 = 1 / sym_eigmin(M)``
     for the SPD mass matrix). Closed form for n <= 2; cyclic Jacobi rotations on a copy in
@@ -87,7 +87,7 @@ def sym_eigmin(M, work):
     return _jacobi_eigmin(M, work)
 
 
-@njit(cache=True)
+@njit
 def _jacobi_eigmin(M, A):
     n = M.shape[0]
     for i in range(n):
@@ -127,10 +127,10 @@ def _jacobi_eigmin(M, A):
     return lo
 
 
-@njit(forceinline=True, cache=True)
+@njit(forceinline=True)
 def finish_torque(M0, v, h0, gh, tau):
     """``tau = M0 v + C0 qd + G0 - Gamma_hat``: the common form of every model-based law here
-    (``v`` is the commanded acceleration; ``gh`` is zero without an observer)."""
+    (``v``'s first n entries are the commanded acceleration; ``gh`` is zero without an observer)."""
     matvec(M0, v, tau)
-    for i in range(v.shape[0]):
+    for i in range(tau.shape[0]):
         tau[i] += h0[i] - gh[i]

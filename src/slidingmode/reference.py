@@ -15,7 +15,7 @@ from numba import njit
 from slidingmode._validate import ParameterError, nonnegative, scalar
 
 
-@njit(forceinline=True, cache=True)
+@njit(forceinline=True)
 def exp_sine_reference(t, p, qr, qdr, qddr):
     """Evaluate the reference and its derivatives at ``t``.
 

@@ -31,7 +31,7 @@ from slidingmode.plants import (
 from slidingmode.reference import JointReference, Reference
 from slidingmode.simulation import SimOptions
 
-BUILTIN = ("sun2022",)
+BUILTIN = ("sun2022", "panda", "ur5")
 
 
 class ScenarioError(ParameterError):
@@ -127,13 +127,42 @@ def _parse_arm(t: dict, path: str, base: TwoLinkArm | None = None) -> TwoLinkArm
     return _wrap(path, arm.with_params, **t) if t else arm
 
 
-def _parse_plant(t: dict, nominal: TwoLinkArm) -> TruePlant:
+_ROBOT_KEYS = {"type", "robot", "inertia_scale", "payload_mass", "payload_com"}
+
+
+def _parse_robot(t: dict, path: str, default_robot: str | None = None):
+    """``{type = "robot", robot = "panda", inertia_scale = 1.2, payload_mass = 0.0}``."""
+    from slidingmode.robots import URDFS, load_robot
+
+    name = t.get("robot", default_robot)
+    if name not in URDFS:
+        raise ScenarioError(f"{path}.robot must be one of {sorted(URDFS)}, got {name!r}")
+    chain = _wrap(path, load_robot, name)
+    changes = {k: t[k] for k in ("inertia_scale", "payload_mass", "payload_com") if k in t}
+    if "payload_com" in changes:
+        changes["payload_com"] = _wrap(f"{path}.payload_com", joint_vector, f"{path}.payload_com", t["payload_com"], 3)
+    return _wrap(path, chain.with_params, **changes) if changes else chain
+
+
+def _parse_model(t: dict, path: str, extra: set[str], base=None):
+    """The arm of ``nominal`` or ``plant``: ``type = "arm2"`` (eq 47) or ``"robot"`` (URDF)."""
+    kind = t.get("type", "arm2")
+    if kind == "arm2":
+        _check_keys(t, path, set(), _ARM_KEYS | {"type", "scale"} | extra)
+        if base is not None and not isinstance(base, TwoLinkArm):
+            raise ScenarioError(f"{path}.type 'arm2' needs an arm2 nominal model")
+        return _parse_arm({k: v for k, v in t.items() if k not in extra}, path, base=base)
+    if kind == "robot":
+        _check_keys(t, path, set(), _ROBOT_KEYS | extra)
+        return _parse_robot(t, path, getattr(base, "name", None))
+    raise ScenarioError(f"{path}.type must be 'arm2' or 'robot', got {kind!r}")
+
+
+def _parse_plant(t: dict, nominal) -> TruePlant:
     path = "plant"
-    _check_keys(t, path, set(), _ARM_KEYS | {"type", "scale", "friction", "disturbance", "events"})
-    if t.get("type", "arm2") != "arm2":
-        raise ScenarioError(f"plant.type must be 'arm2', got {t['type']!r}")
-    arm_keys = {k: v for k, v in t.items() if k in _ARM_KEYS | {"type", "scale"}}
-    model = _parse_arm(arm_keys, path, base=nominal)
+    if not isinstance(t, dict):
+        raise ScenarioError(f"{path} must be a table, got {t!r}")
+    model = _parse_model(t, path, {"friction", "disturbance", "events"}, base=nominal)
     friction = None
     if "friction" in t:
         f = t["friction"]
@@ -224,10 +253,9 @@ def scenario_from_dict(d: dict, name: str = "scenario") -> Scenario:
     horizon = _wrap("simulation.horizon", positive, "simulation.horizon", sim["horizon"])
     _wrap("simulation.horizon", options.steps_per, "simulation.horizon", horizon)
     nom = d["nominal"]
-    _check_keys(nom, "nominal", set(), _ARM_KEYS | {"type"})
-    if nom.get("type", "arm2") != "arm2":
-        raise ScenarioError(f"nominal.type must be 'arm2', got {nom['type']!r}")
-    nominal = _parse_arm(nom, "nominal")
+    if not isinstance(nom, dict) or "scale" in nom:
+        raise ScenarioError(f"nominal must be a table of model parameters (no 'scale'), got {nom!r}")
+    nominal = _parse_model(nom, "nominal", set())
     n = nominal.n_joints
     plant = _parse_plant(d["plant"], nominal)
     _wrap("plant.events", plant.event_steps, options.dt)
@@ -276,8 +304,11 @@ def load_scenario(source: str | Path) -> Scenario:
 
 # ---------------------------------------------------------------------------- dumping
 
-def _arm_dict(arm: TwoLinkArm) -> dict:
-    return {"type": "arm2", **{f.name: getattr(arm, f.name) for f in fields(arm)}}
+def _arm_dict(arm) -> dict:
+    if isinstance(arm, TwoLinkArm):
+        return {"type": "arm2", **{f.name: getattr(arm, f.name) for f in fields(arm)}}
+    return {"type": "robot", "robot": arm.name, "inertia_scale": arm.inertia_scale, "payload_mass": arm.payload_mass,
+            "payload_com": list(arm.payload_com)}
 
 
 def scenario_to_dict(sc: Scenario) -> dict:

@@ -32,7 +32,7 @@ from slidingmode.linalg import finish_torque, sym_eigmin
 VARIANTS = ("joint", "norm")
 
 
-@njit(forceinline=True, cache=True)
+@njit(forceinline=True)
 def boukattaya_joint_law(t, q, qd, qr, qdr, qddr, M0, h0, gh, xc, p, tau, s, dxc, diag, work):
     """``p = (K1, K2, alpha, beta, K, mu0, mu1, mu2, switching...)``; ``xc = (a0, a1, a2)`` per joint."""
     n = q.shape[0]
@@ -55,7 +55,7 @@ def boukattaya_joint_law(t, q, qd, qr, qdr, qddr, M0, h0, gh, xc, p, tau, s, dxc
     finish_torque(M0, v, h0, gh, tau)
 
 
-@njit(forceinline=True, cache=True)
+@njit(forceinline=True)
 def boukattaya_norm_law(t, q, qd, qr, qdr, qddr, M0, h0, gh, xc, p, tau, s, dxc, diag, work):
     """``p`` as for the joint variant; ``xc = (b0, b1, b2)``; ``work``: n + n * n."""
     n = q.shape[0]

@@ -18,7 +18,7 @@ from slidingmode.control.switching import Sign, SwitchingFunction, switch, switc
 from slidingmode.linalg import finish_torque
 
 
-@njit(forceinline=True, cache=True)
+@njit(forceinline=True)
 def ctc_pd_law(t, q, qd, qr, qdr, qddr, M0, h0, gh, xc, p, tau, s, dxc, diag, work):
     """``p = (Kp, Kd)``; no sliding variable (``s`` is NaN)."""
     n = q.shape[0]
@@ -29,7 +29,7 @@ def ctc_pd_law(t, q, qd, qr, qdr, qddr, M0, h0, gh, xc, p, tau, s, dxc, diag, wo
     finish_torque(M0, v, h0, gh, tau)
 
 
-@njit(forceinline=True, cache=True)
+@njit(forceinline=True)
 def smc_law(t, q, qd, qr, qdr, qddr, M0, h0, gh, xc, p, tau, s, dxc, diag, work):
     """``p = (Lambda, K, H, switching...)``."""
     n = q.shape[0]

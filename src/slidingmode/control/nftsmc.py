@@ -31,7 +31,7 @@ from slidingmode.control.switching import (
 from slidingmode.linalg import finish_torque
 
 
-@njit(forceinline=True, cache=True)
+@njit(forceinline=True)
 def nftsm_terms(e, ed, k1, k2, a, b):
     """Joint terms of eqs (4) and (8): returns ``(s_i, u_eq_i)`` with
 
@@ -50,7 +50,7 @@ def nftsm_terms(e, ed, k1, k2, a, b):
     return s, u
 
 
-@njit(forceinline=True, cache=True)
+@njit(forceinline=True)
 def nftsm_surface(e, ed, p, s):
     """Eq (4) for all joints. ``p`` starts with ``K1, K2, alpha, beta`` (n each)."""
     n = e.shape[0]
@@ -58,7 +58,7 @@ def nftsm_surface(e, ed, p, s):
         s[i] = nftsm_terms(e[i], ed[i], p[i], p[n + i], p[2 * n + i], p[3 * n + i])[0]
 
 
-@njit(forceinline=True, cache=True)
+@njit(forceinline=True)
 def nftsmc_law(t, q, qd, qr, qdr, qddr, M0, h0, gh, xc, p, tau, s, dxc, diag, work):
     """Eq (8) / eq (41): ``tau = M0 (qdd_d + eq - K S - H sw(S)) + C0 qd + G0 - Gamma_hat``.
 

@@ -10,7 +10,7 @@ from numba import njit
 from slidingmode._validate import ParameterError
 
 
-@njit(forceinline=True, cache=True)
+@njit(forceinline=True)
 def zero_torque_law(t, q, qd, qr, qdr, qddr, M0, h0, gh, xc, p, tau, s, dxc, diag, work):
     for i in range(q.shape[0]):
         tau[i] = 0.0

@@ -22,13 +22,13 @@ SIGN, SAT, ROBUST_SAT, TANH, FRACTION = 0, 1, 2, 3, 4
 PACKED_SIZE = 6  # code, three parameters, elementwise flag, a derived constant
 
 
-@njit(forceinline=True, cache=True)
+@njit(forceinline=True)
 def sgn(x):
     """``sign(x)`` with ``sign(0) = 0``."""
     return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
 
 
-@njit(forceinline=True, cache=True)
+@njit(forceinline=True)
 def powabs(x, a):
     """``|x|^a`` with the common exponents 1 and 2 done without ``pow``."""
     ax = abs(x)
@@ -39,7 +39,7 @@ def powabs(x, a):
     return ax**a
 
 
-@njit(forceinline=True, cache=True)
+@njit(forceinline=True)
 def switch(s, p, o, out):
     """Write the switching function of ``s`` into ``out``; its parameters start at ``p[o]``."""
     code = int(p[o])

@@ -25,7 +25,7 @@ from slidingmode.control.switching import Sign, SwitchingFunction, powabs, sgn, 
 from slidingmode.linalg import finish_torque
 
 
-@njit(forceinline=True, cache=True)
+@njit(forceinline=True)
 def tsmc_law(t, q, qd, qr, qdr, qddr, M0, h0, gh, xc, p, tau, s, dxc, diag, work):
     """Eq (22). ``p = (K3, B1, K, H, e_floor, switching...)``;
     ``diag = (guard count, first time, last time)`` per joint."""

@@ -27,7 +27,7 @@ from slidingmode.control.switching import Fraction, SwitchingFunction, switch, s
 from slidingmode.linalg import finish_torque, sym_eigmin
 
 
-@njit(forceinline=True, cache=True)
+@njit(forceinline=True)
 def yang2011_law(t, q, qd, qr, qdr, qddr, M0, h0, gh, xc, p, tau, s, dxc, diag, work):
     """``p = (K1, K2, alpha, beta, K, eta, b0, b1, b2, switching...)``; ``work``: n + n * n."""
     n = q.shape[0]

@@ -18,14 +18,14 @@ from slidingmode._validate import ParameterError, all_positive, joint_vector
 from slidingmode.linalg import solve_spd
 
 
-@njit(forceinline=True, cache=True)
+@njit(forceinline=True)
 def ndob_output(q, qd, z, p, gh):
     """``Gamma_hat = z + Lambda qd``; ``p = Lambda`` (diagonal, n entries)."""
     for i in range(qd.shape[0]):
         gh[i] = z[i] + p[i] * qd[i]
 
 
-@njit(forceinline=True, cache=True)
+@njit(forceinline=True)
 def ndob_deriv(q, qd, z, tau, gh, M0, h0, p, dz, work):
     """``dz/dt = -Lambda M0^-1 (tau + Gamma_hat - h0)`` with ``h0 = C0 qd + G0``."""
     n = qd.shape[0]

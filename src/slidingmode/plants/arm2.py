@@ -15,7 +15,7 @@ from numba import njit
 from slidingmode._validate import ParameterError, positive, scalar
 
 
-@njit(forceinline=True, cache=True)
+@njit(forceinline=True)
 def arm2_dynamics(q, qd, p, M, h):
     """Fill ``M = M(q)`` and ``h = C(q, qd) qd + G(q)`` of eq (47).
 
@@ -44,7 +44,7 @@ def arm2_dynamics(q, qd, p, M, h):
     h[1] += m2 * l2 * g * c12
 
 
-@njit(cache=True)
+@njit
 def arm2_coriolis_matrix(q, qd, p, C):
     """The matrix ``C(q, qd)`` of eq (47), for analysis and tests (the loop uses ``C qd``)."""
     a = p[1] * p[2] * p[3]

@@ -26,7 +26,7 @@ JOINT_SIZE = 29  # R0 (9, row-major), p (3), axis (3), mass, com (3), inertia ab
 HEADER = 4  # n, gravity (3)
 
 
-@njit(cache=True)
+@njit
 def _transforms(q, p, n, R, P):
     """``R[i]`` (child to parent rotation) and ``P[i]`` (child origin in the parent frame)."""
     for i in range(n):
@@ -53,7 +53,7 @@ def _transforms(q, p, n, R, P):
             P[i, r] = p[o + 9 + r]
 
 
-@njit(cache=True)
+@njit
 def _rnea(p, n, R, P, qd, qdd, gravity, velocity, tau, V, A, F):
     """Torques ``tau`` for ``(qd, qdd)`` on the transforms ``R, P``; ``gravity``/``velocity``
     switch those terms off (for the columns of M). ``V, A, F``: (n, 6) scratch."""
@@ -80,19 +80,18 @@ def _rnea(p, n, R, P, qd, qdd, gravity, velocity, tau, V, A, F):
         b0 = al0 + aw1 * pz - aw2 * py
         b1 = al1 + aw2 * px - aw0 * pz
         b2 = al2 + aw0 * py - aw1 * px
-        R_ = R[i]
-        w0 = R_[0] * pw0 + R_[3] * pw1 + R_[6] * pw2
-        w1 = R_[1] * pw0 + R_[4] * pw1 + R_[7] * pw2
-        w2 = R_[2] * pw0 + R_[5] * pw1 + R_[8] * pw2
-        v0 = R_[0] * u0 + R_[3] * u1 + R_[6] * u2
-        v1 = R_[1] * u0 + R_[4] * u1 + R_[7] * u2
-        v2 = R_[2] * u0 + R_[5] * u1 + R_[8] * u2
-        dw0 = R_[0] * aw0 + R_[3] * aw1 + R_[6] * aw2
-        dw1 = R_[1] * aw0 + R_[4] * aw1 + R_[7] * aw2
-        dw2 = R_[2] * aw0 + R_[5] * aw1 + R_[8] * aw2
-        dv0 = R_[0] * b0 + R_[3] * b1 + R_[6] * b2
-        dv1 = R_[1] * b0 + R_[4] * b1 + R_[7] * b2
-        dv2 = R_[2] * b0 + R_[5] * b1 + R_[8] * b2
+        w0 = R[i, 0] * pw0 + R[i, 3] * pw1 + R[i, 6] * pw2
+        w1 = R[i, 1] * pw0 + R[i, 4] * pw1 + R[i, 7] * pw2
+        w2 = R[i, 2] * pw0 + R[i, 5] * pw1 + R[i, 8] * pw2
+        v0 = R[i, 0] * u0 + R[i, 3] * u1 + R[i, 6] * u2
+        v1 = R[i, 1] * u0 + R[i, 4] * u1 + R[i, 7] * u2
+        v2 = R[i, 2] * u0 + R[i, 5] * u1 + R[i, 8] * u2
+        dw0 = R[i, 0] * aw0 + R[i, 3] * aw1 + R[i, 6] * aw2
+        dw1 = R[i, 1] * aw0 + R[i, 4] * aw1 + R[i, 7] * aw2
+        dw2 = R[i, 2] * aw0 + R[i, 5] * aw1 + R[i, 8] * aw2
+        dv0 = R[i, 0] * b0 + R[i, 3] * b1 + R[i, 6] * b2
+        dv1 = R[i, 1] * b0 + R[i, 4] * b1 + R[i, 7] * b2
+        dv2 = R[i, 2] * b0 + R[i, 5] * b1 + R[i, 8] * b2
         wq = qd[i] if velocity else 0.0
         # velocity: v_i = X v_p + S qd; acceleration: a_i = X a_p + S qdd + v_i x S qd
         w0 += ax * wq
@@ -121,13 +120,12 @@ def _rnea(p, n, R, P, qd, qdd, gravity, velocity, tau, V, A, F):
         tau[i] = p[o + 12] * F[i, 0] + p[o + 13] * F[i, 1] + p[o + 14] * F[i, 2]
         if i > 0:
             # child force to the parent frame: f_p = R f, n_p = R n + p x (R f)
-            R_ = R[i]
-            nn0 = R_[0] * F[i, 0] + R_[1] * F[i, 1] + R_[2] * F[i, 2]
-            nn1 = R_[3] * F[i, 0] + R_[4] * F[i, 1] + R_[5] * F[i, 2]
-            nn2 = R_[6] * F[i, 0] + R_[7] * F[i, 1] + R_[8] * F[i, 2]
-            ff0 = R_[0] * F[i, 3] + R_[1] * F[i, 4] + R_[2] * F[i, 5]
-            ff1 = R_[3] * F[i, 3] + R_[4] * F[i, 4] + R_[5] * F[i, 5]
-            ff2 = R_[6] * F[i, 3] + R_[7] * F[i, 4] + R_[8] * F[i, 5]
+            nn0 = R[i, 0] * F[i, 0] + R[i, 1] * F[i, 1] + R[i, 2] * F[i, 2]
+            nn1 = R[i, 3] * F[i, 0] + R[i, 4] * F[i, 1] + R[i, 5] * F[i, 2]
+            nn2 = R[i, 6] * F[i, 0] + R[i, 7] * F[i, 1] + R[i, 8] * F[i, 2]
+            ff0 = R[i, 0] * F[i, 3] + R[i, 1] * F[i, 4] + R[i, 2] * F[i, 5]
+            ff1 = R[i, 3] * F[i, 3] + R[i, 4] * F[i, 4] + R[i, 5] * F[i, 5]
+            ff2 = R[i, 6] * F[i, 3] + R[i, 7] * F[i, 4] + R[i, 8] * F[i, 5]
             px, py, pz = P[i, 0], P[i, 1], P[i, 2]
             F[i - 1, 0] += nn0 + py * ff2 - pz * ff1
             F[i - 1, 1] += nn1 + pz * ff0 - px * ff2
@@ -137,7 +135,7 @@ def _rnea(p, n, R, P, qd, qdd, gravity, velocity, tau, V, A, F):
             F[i - 1, 5] += ff2
 
 
-@njit(forceinline=True, cache=True)
+@njit(forceinline=True)
 def _inertia_times(p, o, w0, w1, w2, v0, v1, v2):
     """Spatial inertia of the link at ``p[o:]`` (about the frame origin) times ``(w; v)``."""
     m = p[o + 15]
@@ -153,7 +151,7 @@ def _inertia_times(p, o, w0, w1, w2, v0, v1, v2):
     return n0, n1, n2, f0, f1, f2
 
 
-@njit(cache=True)
+@njit
 def chain_dynamics(q, qd, p, M, h):
     """Fill ``M = M(q)`` and ``h = C(q, qd) qd + G(q)`` of the chain packed in ``p``."""
     n = q.shape[0]

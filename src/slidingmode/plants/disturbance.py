@@ -11,7 +11,7 @@ from numba import njit
 from slidingmode._validate import ParameterError, nonnegative, scalar
 
 
-@njit(forceinline=True, cache=True)
+@njit(forceinline=True)
 def sinusoid_sum(t, p, d):
     """``d_i(t) = sum_k a_k sin(w_k t + phi_k)`` over the terms of joint ``i``.
 

@@ -10,7 +10,7 @@ from numba import njit
 from slidingmode._validate import ParameterError, joint_vector
 
 
-@njit(forceinline=True, cache=True)
+@njit(forceinline=True)
 def viscous_coulomb(q, qd, p, F):
     """``F_i = b_i qd_i + c_i sign(qd_i)`` with ``sign(0) = 0``; ``p = (b_1..b_n, c_1..c_n)``."""
     n = qd.shape[0]

@@ -6,6 +6,12 @@ package and the numba version. numba's own cache checks only the caller's file, 
 edited in another file would otherwise be served stale; with the hash, an edit anywhere in the
 package gives a new file and a recompile, and an unchanged package hits the cache in every
 process (``shared/specs/engine.md`` lists the alternatives that do not).
+
+The component kernels themselves are deliberately *not* ``cache=True``: with ``forceinline``
+the loop links their compiled code, and numba's per-function cache checks only the file of the
+function itself, so a cached component would keep an old copy of anything it inlines from
+another file (``tests/test_cache.py`` edits such a dependency). The loop's own cache holds the
+machine code of everything it calls.
 """
 
 from __future__ import annotations
