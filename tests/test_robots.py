@@ -102,3 +102,49 @@ def test_robot_scenario_loads_round_trips_and_rnftsmc_converges(name):
     # and the payload really acted: the NDOB's estimate of joint 2's lumped uncertainty moved
     k = np.searchsorted(r.t, 5.0)
     assert abs(r.gamma_hat[k + 500, 1] - r.gamma_hat[k - 1, 1]) > 1.0
+
+
+mujoco = pytest.importorskip("mujoco")
+
+
+def test_mujoco_agrees_with_the_analytic_arm_and_with_pinocchio():
+    from slidingmode.plants.mujoco_plant import arm2_mjcf, mass_and_bias, robot_mujoco_model
+
+    rng = np.random.default_rng(5)
+    arm = TwoLinkArm()
+    m = mujoco.MjModel.from_xml_string(arm2_mjcf(arm))
+    d = mujoco.MjData(m)
+    for _ in range(100):
+        q, qd = rng.uniform(-np.pi, np.pi, 2), rng.uniform(-3, 3, 2)
+        M, h = mass_and_bias(m, d, q, qd)
+        assert _rel(M, arm.mass_matrix(q)) < 1e-12
+        assert _rel(h, arm.bias(q, qd)) < 1e-12
+    for name in ("panda", "ur5"):
+        mm = robot_mujoco_model(name)
+        dd = mujoco.MjData(mm)
+        pm, _chain = MODELS[name]
+        pd = pm.createData()
+        assert mm.nv == pm.nv
+        for _ in range(100):
+            q, qd = rng.uniform(-np.pi, np.pi, pm.nq), rng.uniform(-3, 3, pm.nv)
+            M, h = mass_and_bias(mm, dd, q, qd)
+            Mp = pin.crba(pm, pd, q)
+            Mp = np.triu(Mp) + np.triu(Mp, 1).T
+            assert _rel(M, Mp) < 1e-12, name
+            assert _rel(h, pin.nonLinearEffects(pm, pd, q, qd)) < 1e-12, name
+
+
+def test_sun2022_on_mujoco_matches_our_sampled_loop(sun2022):
+    from slidingmode import metrics
+    from slidingmode.simulation import SimOptions, simulate
+    from slidingmode.simulation.mujoco_sim import simulate_mujoco
+
+    spec = sun2022.controller("rnftsmc")
+    kw = dict(q0=sun2022.q0, qd0=sun2022.qd0, horizon=3.0, observer=spec.observer,
+              options=SimOptions(control_period=1e-3))
+    a = simulate(sun2022.plant, sun2022.nominal, spec.controller, sun2022.reference, **kw)
+    m = simulate_mujoco(sun2022.plant, sun2022.nominal, spec.controller, sun2022.reference, **kw)
+    assert m.stats["engine"] == "mujoco" and m.t.shape == a.t.shape
+    # same model, same sampled control, different integrator details: IAE within 0.1 %
+    np.testing.assert_allclose(metrics.iae(m), metrics.iae(a), rtol=1e-3)
+    assert np.abs(m.q - a.q).max() < 1e-3

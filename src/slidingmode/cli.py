@@ -12,12 +12,14 @@ from slidingmode.scenario import BUILTIN, dump_toml, load_scenario
 from slidingmode.simulation import SimulationDivergedError
 
 
-def _run(source: str, out: str, figures: bool, controllers: list[str] | None) -> int:
-    from slidingmode.experiment import format_table, run_scenario, table1_rows, write_outputs
+def _run(source: str, out: str, figures: bool, controllers: list[str] | None, mujoco: bool = False) -> int:
+    from slidingmode.experiment import format_table, mujoco_comparison, run_scenario, table1_rows, write_outputs
 
     t0 = time.perf_counter()
     sc = load_scenario(source)
     run = run_scenario(sc, controllers, theory=controllers is None)
+    if mujoco:
+        run.engines = mujoco_comparison(sc)
     paths = write_outputs(run, out, figures=figures)
     print(format_table(table1_rows(run)))
     print(f"\nwrote {len(paths)} files to {out} in {time.perf_counter() - t0:.1f} s")
@@ -32,6 +34,8 @@ def main(argv: list[str] | None = None) -> int:
     rp.add_argument("--out", required=True)
     rp.add_argument("--no-figures", action="store_true")
     rp.add_argument("--controller", action="append", help="run only this controller id (repeatable)")
+    rp.add_argument("--mujoco", action="store_true",
+                    help="also run rnftsmc with the true plant on MuJoCo and compare in report.md (arm2 scenarios)")
     rn = sub.add_parser("run", help="run a scenario TOML file (see `slidingmode scenario show sun2022`)")
     rn.add_argument("file")
     rn.add_argument("--out", required=True)
@@ -58,7 +62,7 @@ def main(argv: list[str] | None = None) -> int:
             print(json.dumps(b) if args.json else format_bench(b))
             return 0
         source = args.scenario if args.cmd == "reproduce" else args.file
-        return _run(source, args.out, not args.no_figures, args.controller)
+        return _run(source, args.out, not args.no_figures, args.controller, getattr(args, "mujoco", False))
     except (ParameterError, SimulationDivergedError) as exc:
         print(f"slidingmode: error: {exc}", file=sys.stderr)
         return 2

@@ -29,6 +29,7 @@ class ScenarioRun:
     scenario: Scenario
     results: dict[str, SimulationResult]
     theory: dict[str, SimulationResult] = field(default_factory=dict)
+    engines: dict[str, SimulationResult] = field(default_factory=dict)  # see mujoco_comparison
 
     @cached_property
     def metrics(self) -> dict[str, dict]:
@@ -58,6 +59,22 @@ def run_scenario(sc: Scenario, controllers: list[str] | None = None, theory: boo
         r.config = {"scenario": config, "controller": spec.id, "label": spec.label}
         results[spec.id] = r
     return ScenarioRun(sc, results, dict(zip(extra, outs[len(jobs):], strict=True)))
+
+
+def mujoco_comparison(sc: Scenario, cid: str = "rnftsmc", control_period: float = 1e-3) -> dict[str, SimulationResult]:
+    """``cid`` with the true plant on MuJoCo and, for a like-for-like reference, on our loop, both
+    with the control sampled at ``control_period`` (MuJoCo cannot run control at its inner
+    stages). Keys: ``analytic_sampled``, ``mujoco``."""
+    from slidingmode.simulation import SimOptions, simulate
+    from slidingmode.simulation.mujoco_sim import simulate_mujoco
+
+    spec = sc.controller(cid)
+    o = sc.options
+    opts = SimOptions(dt=o.dt, method=o.method, control_period=control_period, log_interval=o.log_interval,
+                      max_abs=o.max_abs)
+    kw = dict(q0=sc.q0, qd0=sc.qd0, horizon=sc.horizon, observer=spec.observer, options=opts)
+    return {"analytic_sampled": simulate(sc.plant, sc.nominal, spec.controller, sc.reference, **kw),
+            "mujoco": simulate_mujoco(sc.plant, sc.nominal, spec.controller, sc.reference, **kw)}
 
 
 def _fmt(x) -> str:

@@ -218,11 +218,41 @@ def render(run, truns: dict | None = None) -> str:
                 f"{_v(peak_torque_after(run.results[s.id], 1.0))} N m"
                 + (f" against {_v(peak_torque_after(run.results[ref], 1.0))} N m for NFTSMC on the same run, "
                    "whose |e|^(alpha-1) (alpha > 1) has no singularity." if ref else "."))
+    if run.engines:
+        lines += ["", "## The true plant on MuJoCo", ""] + engine_section(run)
     if truns:
         lines += ["", "## Theory against simulation", ""]
         sec, _ = theory_section(sc, run.results, truns)
         lines += sec
     return "\n".join(lines) + "\n"
+
+
+def engine_section(run) -> list[str]:
+    """Our loop against MuJoCo as the true plant, control sampled alike, and the continuous run."""
+    from slidingmode import metrics as mt
+
+    e = run.engines
+    cont = run.results.get("rnftsmc")
+    rows = [("our RK4, continuous-time control (the canonical run)", cont)] if cont is not None else []
+    cp = e["mujoco"].stats["control_period"]
+    rows += [(f"our RK4, control sampled at {1 / cp:g} Hz", e["analytic_sampled"]),
+             (f"MuJoCo {e['mujoco'].stats['mujoco_version']} ({e['mujoco'].stats['integrator']}), control at {1 / cp:g} Hz",
+              e["mujoco"])]
+    out = ["RNFTSMC + NDOB. MuJoCo steps the arm (our MJCF of eq 47) at the same dt; friction and the disturbance "
+           "are applied per MuJoCo step (held inside its RK4 step, where our RK4 evaluates them at every stage), and "
+           "the control is sampled because MuJoCo cannot call the controller at its inner stages.", "",
+           "| run | IAE | ITAE | max abs(e) after the load step | wall s |", "|---|---|---|---|---|"]
+    for name, r in rows:
+        out.append(f"| {name} | {_v(mt.iae(r))} | {_v(mt.itae(r))} | {_v(mt.max_abs_error(r, run.scenario.metrics.after))} "
+                   f"| {r.stats['wall_seconds']:.2f} |")
+    a, m = e["analytic_sampled"], e["mujoco"]
+    d_iae = 100 * (mt.iae(m) - mt.iae(a)) / mt.iae(a)
+    d_itae = 100 * (mt.itae(m) - mt.itae(a)) / mt.itae(a)
+    out += ["", f"MuJoCo against our loop with the same sampling: IAE {_v(d_iae)} %, ITAE {_v(d_itae)} % (joint 1 / 2); "
+            f"largest difference in q {np.abs(m.q - a.q).max():.3g} rad. We attribute what remains to the friction and "
+            "disturbance held inside MuJoCo's step (Coulomb friction switches with the sign of qd, which crosses zero "
+            "often after the load step); this run does not isolate it further."]
+    return out
 
 
 def peak_torque_after(r, t0: float) -> np.ndarray:

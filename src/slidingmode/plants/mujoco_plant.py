@@ -1,0 +1,92 @@
+"""MuJoCo as a true plant: the paper's arm as our own MJCF, or a robot's URDF loaded into MuJoCo.
+
+MuJoCo integrates with its own integrator at its own time step; :func:`slidingmode.simulation.
+simulate_mujoco` calls its C core once per step and the controller at the control rate. The
+model-building functions here are also what the tests use to check MuJoCo's ``M(q)`` and bias
+forces against the analytic arm and Pinocchio.
+
+Notes (``shared/specs/robots.md``): a URDF goes into MuJoCo after removing visual and collision
+elements and fixing the Panda's finger joints, with the compiler told to keep the URDF's inertias
+and to fuse static bodies; MuJoCo applies the URDF's joint damping, which Pinocchio ignores, so it
+is zeroed here (joint friction is the plant's friction component, applied explicitly).
+"""
+
+from __future__ import annotations
+
+import re
+
+import numpy as np
+
+from slidingmode._validate import ParameterError
+from slidingmode.plants.arm2 import TwoLinkArm
+
+# Point masses need some rotational inertia in MuJoCo; this one changes M by < 1e-13 relative.
+TINY_INERTIA = 1e-14
+
+
+def _mujoco():
+    try:
+        import mujoco
+    except ImportError:  # pragma: no cover - depends on the environment
+        raise ParameterError("MuJoCo plants need mujoco: pip install 'slidingmode[robots]'") from None
+    return mujoco
+
+
+def arm2_mjcf(arm: TwoLinkArm, timestep: float = 1e-4, integrator: str = "RK4") -> str:
+    """Eq (47) as MJCF: z-axis hinges, point masses m1 at l1 and m2 at l2, J1/J2 as armature,
+    gravity along -y (angles from the horizontal)."""
+    t = TINY_INERTIA
+    return f"""<mujoco model="sun2022_arm2">
+  <compiler angle="radian" inertiafromgeom="false" balanceinertia="false"/>
+  <option gravity="0 {-arm.g!r} 0" timestep="{timestep!r}" integrator="{integrator}"/>
+  <worldbody>
+    <body name="link1">
+      <joint name="joint1" type="hinge" axis="0 0 1" armature="{arm.J1!r}"/>
+      <inertial pos="{arm.l1!r} 0 0" mass="{arm.m1!r}" diaginertia="{t} {t} {t}"/>
+      <body name="link2" pos="{arm.l1!r} 0 0">
+        <joint name="joint2" type="hinge" axis="0 0 1" armature="{arm.J2!r}"/>
+        <inertial pos="{arm.l2!r} 0 0" mass="{arm.m2!r}" diaginertia="{t} {t} {t}"/>
+      </body>
+    </body>
+  </worldbody>
+</mujoco>
+"""
+
+
+def urdf_for_mujoco(urdf_text: str, fixed_joints: tuple[str, ...] = ()) -> str:
+    """A URDF MuJoCo can compile for dynamics: no visual/collision elements, ``fixed_joints``
+    made fixed, joint damping and friction zeroed, and a ``<mujoco>`` compiler block that keeps
+    the URDF's inertias and fuses static bodies."""
+    text = re.sub(r"<visual\b.*?</visual>", "", urdf_text, flags=re.S)
+    text = re.sub(r"<collision\b.*?</collision>", "", text, flags=re.S)
+    for name in fixed_joints:
+        text = re.sub(rf'(<joint\s+name="{re.escape(name)}"\s+type=")\w+(")', r"\1fixed\2", text)
+    text = re.sub(r'damping="[^"]*"', 'damping="0"', text)
+    text = re.sub(r'friction="[^"]*"', 'friction="0"', text)
+    block = ('<mujoco><compiler discardvisual="true" fusestatic="true" inertiafromgeom="false" '
+             'balanceinertia="false"/></mujoco>')
+    return re.sub(r"(<robot\b[^>]*>)", r"\1" + block, text, count=1)
+
+
+def robot_mujoco_model(name: str, timestep: float = 1e-3, integrator: str = "RK4"):
+    """A built-in robot (``panda``, ``ur5``) as a MuJoCo model, from the same URDF as Pinocchio."""
+    from slidingmode.robots import urdf_path
+
+    mujoco = _mujoco()
+    fixed = ("panda_finger_joint1", "panda_finger_joint2") if name == "panda" else ()
+    model = mujoco.MjModel.from_xml_string(urdf_for_mujoco(urdf_path(name).read_text(), fixed))
+    model.opt.timestep = timestep
+    model.opt.integrator = getattr(mujoco.mjtIntegrator, f"mjINT_{integrator}")
+    model.opt.gravity[:] = (0.0, 0.0, -9.81)
+    return model
+
+
+def mass_and_bias(model, data, q, qd) -> tuple[np.ndarray, np.ndarray]:
+    """MuJoCo's ``M(q)`` and bias forces ``C(q, qd) qd + G(q)`` at a state."""
+    mujoco = _mujoco()
+    data.qpos[:] = q
+    data.qvel[:] = qd
+    mujoco.mj_forward(model, data)
+    M = np.zeros((model.nv, model.nv))
+    mujoco.mj_fullM(model, data, M)
+    return M, data.qfrc_bias.copy()
