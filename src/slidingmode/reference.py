@@ -1,7 +1,14 @@
 """Reference trajectories with analytic first and second derivatives.
 
 Each joint's reference is ``offset + sum_k c_k exp(-r_k t) + sum_j a_j sin(w_j t + phi_j)``,
-which covers the paper's family (Section 4), sinusoids and constants with one kernel.
+which covers the paper's family (Section 4), sinusoids and constants with one kernel, plus two
+pieces for point-to-point tasks:
+
+- a quintic move ``(q_end, t_start, duration)``: from ``offset`` to ``q_end`` along
+  ``s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5``, ``tau = (t - t_start) / duration`` clipped to [0, 1]
+  (zero velocity and acceleration at both ends);
+- a sinusoid that starts at ``t_on`` (a fourth entry): ``a (sin(w (t - t_on) + phi) - sin(phi))``
+  for ``t >= t_on`` and 0 before, so it starts from 0 (with ``phi = -pi/2`` also at rest).
 """
 
 from __future__ import annotations
@@ -12,14 +19,15 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from slidingmode._validate import ParameterError, nonnegative, scalar
+from slidingmode._validate import ParameterError, nonnegative, positive, scalar
 
 
 @njit(forceinline=True)
 def exp_sine_reference(t, p, qr, qdr, qddr):
     """Evaluate the reference and its derivatives at ``t``.
 
-    ``p`` layout, per joint in order: ``offset, n_exp, (c, r) * n_exp, n_sin, (a, w, phi) * n_sin``.
+    ``p`` layout, per joint in order: ``offset, n_exp, (c, r) * n_exp, n_sin, (a, w, phi, t_on,
+    gated) * n_sin, has_quintic, [q_end, t_start, duration]``.
     """
     k = 0
     for i in range(qr.shape[0]):
@@ -42,13 +50,29 @@ def exp_sine_reference(t, p, qr, qdr, qddr):
             a = p[k]
             w = p[k + 1]
             ph = p[k + 2]
-            arg = w * t + ph
+            gated = p[k + 4] != 0.0
+            k += 5
+            if gated and t < p[k - 2]:
+                continue
+            arg = w * (t - p[k - 2]) + ph if gated else w * t + ph
             sn = math.sin(arg)
             cs = math.cos(arg)
-            x += a * sn
+            x += a * (sn - math.sin(ph)) if gated else a * sn
             xd += a * w * cs
             xdd -= a * w * w * sn
-            k += 3
+        if p[k] != 0.0:  # quintic move from the offset to q_end
+            dq = p[k + 1] - p[k + 4]  # q_end - offset
+            tau = (t - p[k + 2]) / p[k + 3]
+            if tau >= 1.0:
+                x += dq
+            elif tau > 0.0:
+                t2 = tau * tau
+                x += dq * t2 * tau * (10.0 - 15.0 * tau + 6.0 * t2)
+                xd += dq * 30.0 * t2 * (1.0 - 2.0 * tau + t2) / p[k + 3]
+                xdd += dq * 60.0 * tau * (1.0 - 3.0 * tau + 2.0 * t2) / (p[k + 3] * p[k + 3])
+            k += 5
+        else:
+            k += 1
         qr[i] = x
         qdr[i] = xd
         qddr[i] = xdd
@@ -60,7 +84,8 @@ class JointReference:
 
     offset: float = 0.0
     exponentials: tuple[tuple[float, float], ...] = ()  # (coef, rate)
-    sinusoids: tuple[tuple[float, float, float], ...] = ()  # (amplitude, omega, phase)
+    sinusoids: tuple[tuple[float, ...], ...] = ()  # (amplitude, omega, phase[, t_on])
+    quintic: tuple[float, float, float] | tuple[()] = ()  # (q_end, t_start, duration)
 
     def __post_init__(self):
         object.__setattr__(self, "offset", scalar("reference offset", self.offset))
@@ -68,11 +93,24 @@ class JointReference:
         for c, r in self.exponentials:
             ex.append((scalar("reference exponential coef", c), nonnegative("reference exponential rate", r)))
         sn = []
-        for a, w, ph in self.sinusoids:
-            sn.append((scalar("reference sinusoid amplitude", a), nonnegative("reference sinusoid omega", w),
-                       scalar("reference sinusoid phase", ph)))
+        for k, term in enumerate(self.sinusoids):
+            if len(term) not in (3, 4):
+                raise ParameterError(f"reference sinusoid {k} must be (amplitude, omega, phase[, t_on]), got {term!r}")
+            a, w, ph = term[:3]
+            entry = (scalar("reference sinusoid amplitude", a), nonnegative("reference sinusoid omega", w),
+                     scalar("reference sinusoid phase", ph))
+            if len(term) == 4:
+                entry += (nonnegative("reference sinusoid t_on", term[3]),)
+            sn.append(entry)
         object.__setattr__(self, "exponentials", tuple(ex))
         object.__setattr__(self, "sinusoids", tuple(sn))
+        if self.quintic:
+            if len(self.quintic) != 3:
+                raise ParameterError(f"reference quintic must be (q_end, t_start, duration), got {self.quintic!r}")
+            q_end, t0, T = self.quintic
+            object.__setattr__(self, "quintic", (scalar("reference quintic q_end", q_end),
+                                                 nonnegative("reference quintic t_start", t0),
+                                                 positive("reference quintic duration", T)))
 
 
 @dataclass(frozen=True)
@@ -118,8 +156,13 @@ class Reference:
             for c, r in j.exponentials:
                 p += [c, r]
             p.append(float(len(j.sinusoids)))
-            for a, w, ph in j.sinusoids:
-                p += [a, w, ph]
+            for term in j.sinusoids:
+                gated = len(term) == 4
+                p += [*term[:3], term[3] if gated else 0.0, float(gated)]
+            if j.quintic:
+                p += [1.0, j.quintic[0], j.quintic[1], j.quintic[2], j.offset]  # flag, q_end, t0, T, offset
+            else:
+                p.append(0.0)
         return np.array(p, dtype=np.float64)
 
     def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

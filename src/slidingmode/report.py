@@ -210,14 +210,22 @@ def render(run, truns: dict | None = None) -> str:
     if tsmc:
         lines += ["", "## The singularity of conventional TSMC (Remark 1)", ""]
         for s in tsmc:
-            dg = run.results[s.id].diagnostics
-            ref = "nftsmc" if "nftsmc" in allm else None
+            r = run.results[s.id]
+            dg = r.diagnostics
+            ref = "nftsmc" if "nftsmc" in run.results else None
+            first = [math.nan if x is None else x for x in dg["guard_first_time"]]
+            term = tsmc_singular_term(s.controller, r, 1.0)
             lines.append(
                 f"- {s.label}: the guard |e_i| >= {dg['guard_e_floor']:g} acted at {dg['guard_evaluations']} stage "
-                f"evaluations (joint 1 / 2), first at t = {dg['guard_first_time']} s; peak torque after t = 1 s "
-                f"{_v(peak_torque_after(run.results[s.id], 1.0))} N m"
-                + (f" against {_v(peak_torque_after(run.results[ref], 1.0))} N m for NFTSMC on the same run, "
-                   "whose |e|^(alpha-1) (alpha > 1) has no singularity." if ref else "."))
+                f"evaluations (joint 1 / 2), first at t = {_v(first)} s. The singular term k3 beta1 |e|^(beta1-1) "
+                f"|edot| of eq (22) peaks at {_v(term)} rad/s^2 on the 1 ms log after t = 1 s; peak torque after "
+                f"t = 1 s {_v(peak_torque_after(r, 1.0))} N m"
+                + (f", against {_v(peak_torque_after(run.results[ref], 1.0))} N m for NFTSMC, whose |e|^(alpha-1) "
+                   "(alpha > 1) has no singularity." if ref else "."))
+        lines.append("On this benchmark the tracking error gets below the guard long after the transient, where "
+                     "|edot| is small too, so the singularity shows in the guard acting, not in a torque blow-up: "
+                     "we report it as found. It does blow up where e crosses zero with a sizeable edot "
+                     "(tests/test_controllers.py evaluates eq 22 there).")
     if run.engines:
         lines += ["", "## The true plant on MuJoCo", ""] + engine_section(run)
     if truns:
@@ -253,6 +261,14 @@ def engine_section(run) -> list[str]:
             "disturbance held inside MuJoCo's step (Coulomb friction switches with the sign of qd, which crosses zero "
             "often after the load step); this run does not isolate it further."]
     return out
+
+
+def tsmc_singular_term(ctrl, r, t0: float) -> np.ndarray:
+    """``max_t k3 beta1 max(|e|, e_floor)^(beta1 - 1) |edot|`` per joint over ``t >= t0`` (eq 22)."""
+    w = r.t >= t0
+    k3, b1 = np.array(ctrl.K3), np.array(ctrl.beta1)
+    ae = np.maximum(np.abs(r.e[w]), ctrl.e_floor)
+    return (k3 * b1 * ae ** (b1 - 1.0) * np.abs(r.edot[w])).max(axis=0)
 
 
 def peak_torque_after(r, t0: float) -> np.ndarray:

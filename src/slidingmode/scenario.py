@@ -186,16 +186,20 @@ def _parse_reference(t: dict) -> Reference:
     joints = []
     for i, j in enumerate(t["joints"]):
         p = f"reference.joints[{i}]"
-        _check_keys(j, p, set(), {"offset", "exponentials", "sinusoids"})
+        _check_keys(j, p, set(), {"offset", "exponentials", "sinusoids", "quintic"})
         ex = [tuple(x) for x in j.get("exponentials", [])]
         sn = [tuple(x) for x in j.get("sinusoids", [])]
         for k, x in enumerate(ex):
             if len(x) != 2:
                 raise ScenarioError(f"{p}.exponentials[{k}] must be [coef, rate], got {list(x)!r}")
         for k, x in enumerate(sn):
-            if len(x) != 3:
-                raise ScenarioError(f"{p}.sinusoids[{k}] must be [amplitude, omega, phase], got {list(x)!r}")
-        joints.append(_wrap(p, JointReference, j.get("offset", 0.0), tuple(ex), tuple(sn)))
+            if len(x) not in (3, 4):
+                raise ScenarioError(f"{p}.sinusoids[{k}] must be [amplitude, omega, phase] or "
+                                    f"[amplitude, omega, phase, t_on], got {list(x)!r}")
+        qu = tuple(j.get("quintic", ()))
+        if qu and len(qu) != 3:
+            raise ScenarioError(f"{p}.quintic must be [q_end, t_start, duration], got {list(qu)!r}")
+        joints.append(_wrap(p, JointReference, j.get("offset", 0.0), tuple(ex), tuple(sn), qu))
     return _wrap("reference", Reference, tuple(joints))
 
 
@@ -329,7 +333,9 @@ def scenario_to_dict(sc: Scenario) -> dict:
             "events": [{"time": e.time, "set": dict(e.set)} for e in sc.plant.events],
         },
         "reference": {"joints": [{"offset": j.offset, "exponentials": [list(x) for x in j.exponentials],
-                                  "sinusoids": [list(x) for x in j.sinusoids]} for j in sc.reference.joints]},
+                                  "sinusoids": [list(x) for x in j.sinusoids],
+                                  **({"quintic": list(j.quintic)} if j.quintic else {})}
+                                 for j in sc.reference.joints]},
         "metrics": {"after": sc.metrics.after, "convergence_tol": sc.metrics.convergence_tol,
                     "reaching_tol": sc.metrics.reaching_tol},
         "figures": {"controllers": list(sc.figure_controllers)},

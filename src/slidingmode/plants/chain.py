@@ -3,8 +3,9 @@ algorithm (RNEA) in numba, built from a Pinocchio model's joint placements and i
 
 ``h = C(q, qd) qd + G(q)`` is one RNEA pass with ``qdd = 0``; ``M(q)`` is n further passes with
 unit accelerations, no velocity and no gravity (column k of M is the torque that ``qdd = e_k``
-needs). The joint transforms depend only on q and are computed once for all n + 1 passes. This
-is one algorithm for both quantities; tests check it against Pinocchio's ``crba`` and
+needs; those passes start at joint k and drop the velocity products). The joint transforms
+depend only on q and are computed once for all n + 1 passes. This is one algorithm (not CRBA
+and ABA) for both quantities; tests check it against Pinocchio's ``crba`` and
 ``nonLinearEffects`` and, through the loop's Cholesky solve, against ``aba``.
 
 Spatial vectors are (angular; linear) in each link's frame (Featherstone's convention); joint i's
@@ -115,6 +116,12 @@ def _rnea(p, n, R, P, qd, qdd, gravity, velocity, tau, V, A, F):
         F[i, 3] = f0 + (w1 * hf2 - w2 * hf1)
         F[i, 4] = f1 + (w2 * hf0 - w0 * hf2)
         F[i, 5] = f2 + (w0 * hf1 - w1 * hf0)
+    _backward(p, n, R, P, tau, F)
+
+
+@njit(forceinline=True)
+def _backward(p, n, R, P, tau, F):
+    """The RNEA's backward pass: joint torques, and each link's force added to its parent's."""
     for i in range(n - 1, -1, -1):
         o = HEADER + JOINT_SIZE * i
         tau[i] = p[o + 12] * F[i, 0] + p[o + 13] * F[i, 1] + p[o + 14] * F[i, 2]
@@ -133,6 +140,35 @@ def _rnea(p, n, R, P, qd, qdd, gravity, velocity, tau, V, A, F):
             F[i - 1, 3] += ff0
             F[i - 1, 4] += ff1
             F[i - 1, 5] += ff2
+
+
+@njit
+def _unit_column(p, n, R, P, k, col, A, F):
+    """Column k of M: the RNEA torques for ``qdd = e_k`` with no velocity and no gravity. Links
+    before k do not move, so the forward pass starts at k; all velocity products vanish."""
+    for i in range(k):
+        for c in range(6):
+            F[i, c] = 0.0
+    for i in range(k, n):
+        o = HEADER + JOINT_SIZE * i
+        ax, ay, az = p[o + 12], p[o + 13], p[o + 14]
+        if i == k:
+            dw0, dw1, dw2, dv0, dv1, dv2 = ax, ay, az, 0.0, 0.0, 0.0
+        else:
+            px, py, pz = P[i, 0], P[i, 1], P[i, 2]
+            aw0, aw1, aw2 = A[i - 1, 0], A[i - 1, 1], A[i - 1, 2]
+            b0 = A[i - 1, 3] + aw1 * pz - aw2 * py
+            b1 = A[i - 1, 4] + aw2 * px - aw0 * pz
+            b2 = A[i - 1, 5] + aw0 * py - aw1 * px
+            dw0 = R[i, 0] * aw0 + R[i, 3] * aw1 + R[i, 6] * aw2
+            dw1 = R[i, 1] * aw0 + R[i, 4] * aw1 + R[i, 7] * aw2
+            dw2 = R[i, 2] * aw0 + R[i, 5] * aw1 + R[i, 8] * aw2
+            dv0 = R[i, 0] * b0 + R[i, 3] * b1 + R[i, 6] * b2
+            dv1 = R[i, 1] * b0 + R[i, 4] * b1 + R[i, 7] * b2
+            dv2 = R[i, 2] * b0 + R[i, 5] * b1 + R[i, 8] * b2
+        A[i, 0], A[i, 1], A[i, 2], A[i, 3], A[i, 4], A[i, 5] = dw0, dw1, dw2, dv0, dv1, dv2
+        F[i, 0], F[i, 1], F[i, 2], F[i, 3], F[i, 4], F[i, 5] = _inertia_times(p, o, dw0, dw1, dw2, dv0, dv1, dv2)
+    _backward(p, n, R, P, col, F)
 
 
 @njit(forceinline=True)
@@ -165,9 +201,7 @@ def chain_dynamics(q, qd, p, M, h):
     _transforms(q, p, n, R, P)
     _rnea(p, n, R, P, qd, e, True, True, h, V, A, F)
     for k in range(n):
-        e[k] = 1.0
-        _rnea(p, n, R, P, qd, e, False, False, col, V, A, F)
-        e[k] = 0.0
+        _unit_column(p, n, R, P, k, col, A, F)
         for i in range(n):
             M[i, k] = col[i]
         M[k, k] += p[HEADER + JOINT_SIZE * k + 28]  # rotor inertia (armature) of joint k
