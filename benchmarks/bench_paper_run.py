@@ -3,7 +3,8 @@
 Reports the minimum of N runs (noisy 2-core machines: repeat and take the minimum), the
 real-time factor, and the ratio to a baseline measured in the same run: the same closed loop
 written as a plain Python + NumPy loop (what a user would write first), timed on a short
-horizon and scaled per step. Also times `slidingmode reproduce sun2022` end to end.
+horizon and scaled per step. Also the cost of logging at 1 ms (against logging only the ends,
+interleaved runs) and `slidingmode reproduce sun2022` end to end (warm cache).
 
     python benchmarks/bench_paper_run.py [--repeat 10]
 """
@@ -16,6 +17,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from dataclasses import replace
 
 import numpy as np
 
@@ -77,10 +79,19 @@ def main():
         return simulate(sc.plant, sc.nominal, spec.controller, sc.reference, q0=sc.q0, qd0=sc.qd0,
                         horizon=sc.horizon, observer=spec.observer, options=sc.options)
 
+    def once_unlogged():  # logs only the two ends: the cost of logging at 1 ms is the difference
+        opts = replace(sc.options, log_interval=sc.horizon)
+        return simulate(sc.plant, sc.nominal, spec.controller, sc.reference, q0=sc.q0, qd0=sc.qd0,
+                        horizon=sc.horizon, observer=spec.observer, options=opts)
+
     t = time.perf_counter()
     first = once()
     first_call = time.perf_counter() - t
-    times = [once().stats["wall_seconds"] for _ in range(args.repeat)]
+    once_unlogged()
+    times, unlogged = [], []
+    for _ in range(args.repeat):  # interleaved, so drift on a noisy machine hits both alike
+        times.append(once().stats["wall_seconds"])
+        unlogged.append(once_unlogged().stats["wall_seconds"])
     steps = first.stats["steps"]
     t = time.perf_counter()
     np_steps = numpy_loop(sc, spec, 0.05)
@@ -96,6 +107,7 @@ def main():
         "real_time_factor": sc.horizon / min(times), "steps_per_second": steps / min(times),
         "numpy_loop_seconds_per_step": np_per_step, "speedup_vs_numpy_loop": np_per_step * steps / min(times),
         "reproduce_seconds": reproduce,
+        "unlogged_seconds_min": min(unlogged), "logging_overhead": min(times) / min(unlogged) - 1.0,
     }
     if args.json:
         print(json.dumps(res))
