@@ -93,6 +93,7 @@ def main():
         times.append(once().stats["wall_seconds"])
         unlogged.append(once_unlogged().stats["wall_seconds"])
     steps = first.stats["steps"]
+    numpy_loop(sc, spec, 0.001)  # compile the Python-level model kernels outside the timing
     t = time.perf_counter()
     np_steps = numpy_loop(sc, spec, 0.05)
     np_per_step = (time.perf_counter() - t) / np_steps

@@ -4,7 +4,8 @@ Each :class:`Job` is an independent ``simulate(...)`` call; :func:`simulate_many
 pool of forked worker processes and returns their outcomes in job order. A run is a pure
 function of its job (no random numbers, no shared state), so the outcomes are bit-identical for
 any worker count (tested). The compiled loops a batch needs are compiled, or loaded from the
-disk cache, once in the parent before the fork, so workers start with machine code in memory.
+disk cache, once in the parent before the fork, so workers start with machine code in memory;
+loops not yet in the cache are compiled in parallel first, one per process.
 
 ``reduce`` maps a result to what the caller keeps (e.g. ``slidingmode.metrics.all_metrics``):
 it runs in the worker, so only the reduced value crosses the process boundary. It must be
@@ -22,7 +23,7 @@ from dataclasses import dataclass, replace
 
 from slidingmode._validate import ParameterError
 from slidingmode.observers import NoObserver
-from slidingmode.simulation.compose import loop_source
+from slidingmode.simulation.compose import is_cached, loop_source
 from slidingmode.simulation.simulate import SimOptions, SimulationDivergedError, loop_spec, simulate
 
 
@@ -68,20 +69,48 @@ def default_workers() -> int:
         return os.cpu_count() or 1
 
 
-def _warm(jobs: Sequence[Job]) -> None:
-    """Compile (or load) each distinct loop once, here, before any fork: a one-step run."""
-    seen = set()
+def _one_step(job: Job) -> Job:
+    opts = job.options or SimOptions()
+    return Job(job.plant, job.nominal, job.controller, job.reference, job.q0, job.qd0, opts.dt, job.observer,
+               replace(opts, log_interval=opts.dt))
+
+
+_WARM: list[Job] = []
+
+
+def _compile_one(i: int) -> bool:
+    try:
+        _WARM[i].run()
+    except SimulationDivergedError:
+        pass
+    return True
+
+
+def _warm(jobs: Sequence[Job], workers: int) -> None:
+    """Compile (or load) each distinct loop once, here, before the workers fork. Loops missing
+    from the disk cache are first compiled in parallel, one per worker process (each writes its
+    loop to the cache); this process then loads them all from the cache."""
+    global _WARM
+    seen, seen_keys, todo = set(), [], []
     for job in jobs:
-        opts = job.options or SimOptions()
         observer = job.observer or NoObserver(job.plant.n_joints)
         key = loop_source(*loop_spec(job.plant, job.nominal, job.controller, job.reference, observer))[0]
-        if key in seen:
-            continue
-        seen.add(key)
-        short = replace(opts, log_interval=opts.dt)
+        if key not in seen:
+            seen.add(key)
+            seen_keys.append(key)
+            todo.append(_one_step(job))
+    missing = [job for job, key in zip(todo, seen_keys, strict=True) if not is_cached(key)]
+    if len(missing) > 1 and workers > 1:
+        _WARM = missing
         try:
-            Job(job.plant, job.nominal, job.controller, job.reference, job.q0, job.qd0, opts.dt,
-                job.observer, short).run()
+            ctx = multiprocessing.get_context("fork")
+            with ProcessPoolExecutor(max_workers=min(workers, len(missing)), mp_context=ctx) as pool:
+                list(pool.map(_compile_one, range(len(missing))))
+        finally:
+            _WARM = []
+    for job in todo:
+        try:
+            job.run()
         except SimulationDivergedError:
             pass
 
@@ -109,7 +138,7 @@ def simulate_many(jobs: Sequence[Job], *, workers: int | None = None, reduce: Ca
     try:
         if workers == 1 or len(jobs) <= 1:
             return [_run_one(i) for i in range(len(jobs))]
-        _warm(jobs)
+        _warm(jobs, workers)
         ctx = multiprocessing.get_context("fork")  # workers inherit the jobs and the compiled loops
         with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
             chunk = max(1, len(jobs) // (4 * workers))

@@ -68,6 +68,11 @@ def loop_source(kernels: dict[str, object], sizes: tuple[int, int, int, int]) ->
     return key, src
 
 
+def is_cached(key: str) -> bool:
+    """Whether the loop ``key`` has machine code in the disk cache (numba's index file)."""
+    return any((cache_dir() / "__pycache__").glob(f"loop_{key}.run-*.nbc"))
+
+
 def compiled_loop(kernels: dict[str, object], sizes: tuple[int, int, int, int]):
     """The ``run`` dispatcher of the generated loop module (written once, atomically)."""
     key, src = loop_source(kernels, sizes)
