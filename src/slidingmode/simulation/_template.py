@@ -5,10 +5,10 @@ Speed rules (measured, see ``shared/specs/engine.md`` and ``benchmarks/``): the 
 no array views and passes no reference-counted arrays (buffers are borrowed views of fixed
 shape, see ``_borrow``); components are ``forceinline=True``, so LLVM (not numba's IR inliner,
 which copies and re-types every inlined body and made a cold compile take 25 s) merges them
-into the stage evaluation ``_eval``, itself inlined at its call sites (the RK stage and the
-step-boundary evaluation for logging and sampled control). One dispatcher, called with
-run-time (not literal) flags, compiles once; a second, non-inlined copy for the boundary was
-measured slower to compile (7-9 s against 5-6 s per new law) and no faster to run.
+into the stage evaluation ``_eval``, which has a single call site: the first RK stage of a step
+is at (t_k, x_k), so it also serves the log and the sampled control's instants (no extra
+evaluation per logged step; one inlined copy instead of three, though LLVM's compile time barely
+changed: 10.8 against 11.2 s cold).
 """
 
 HEADER = '''\
@@ -34,9 +34,12 @@ NCB = max(NC, 1)
 
 BODY = '''
 
-def _eval_py(t, x, compute_ctrl, held, p_true, p_nom, p_fr, p_dist, p_ref, p_ctrl, p_obs, bufs, M, M0, tau, diag, dx):
-    """One evaluation of the closed loop at (t, x): control (or the held torque), observer,
-    true-plant acceleration; writes dx = (qd, qdd, dz, dxc). ``bufs`` holds the signal buffers
+def _eval_py(t, x, compute_ctrl, use_held, held, p_true, p_nom, p_fr, p_dist, p_ref, p_ctrl, p_obs, bufs, M, M0,
+             tau, diag, dx):
+    """One evaluation of the closed loop at (t, x): control (if ``compute_ctrl``), observer,
+    true-plant acceleration under the control's torque or, with ``use_held``, the held one;
+    writes dx = (qd, qdd, dz, dxc), with dz = dxc = 0 under a held torque (sampled control
+    advances those states by forward Euler at its instants). ``bufs`` holds the signal buffers
     (a tuple, to keep the argument list short)."""
     q, qd, z, xc, qr, qdr, qddr, h0, gh, s, h, fr, d, rhs, qdd, dz, dxc, wl, wo, tlast = bufs
     for i in range(N):
@@ -54,7 +57,7 @@ def _eval_py(t, x, compute_ctrl, held, p_true, p_nom, p_fr, p_dist, p_ref, p_ctr
         observer_output(q, qd, z, p_obs, gh)
         control_law(t, q, qd, qr, qdr, qddr, M0, h0, gh, xc, p_ctrl, tau, s, dxc, diag, wl)
         observer_deriv(q, qd, z, tau, gh, M0, h0, p_obs, dz, wo)
-    else:
+    if use_held:
         for i in range(N):
             tau[i] = held[i]
     # true plant, eq (1): M qdd = tau + tau_d - C qd - G - F
@@ -69,14 +72,14 @@ def _eval_py(t, x, compute_ctrl, held, p_true, p_nom, p_fr, p_dist, p_ref, p_ctr
     for i in range(N):
         dx[i] = qd[i]
         dx[N + i] = qdd[i]
-    if compute_ctrl:
+    if use_held:
+        for i in range(NZ + NC):
+            dx[2 * N + i] = 0.0
+    else:
         for i in range(NZ):
             dx[2 * N + i] = dz[i]
         for i in range(NC):
             dx[2 * N + NZ + i] = dxc[i]
-    else:
-        for i in range(NZ + NC):
-            dx[2 * N + i] = 0.0
 
 
 _eval = njit(forceinline=True, cache=True)(_eval_py)
@@ -86,7 +89,6 @@ _eval = njit(forceinline=True, cache=True)(_eval_py)
 def _keep_alive(owners):
     """A real use of every buffer owner, so none is freed while its borrowed view is live."""
     return len(owners)
-_eval_boundary = _eval  # see the module docstring
 
 
 @njit(cache=True)
@@ -183,8 +185,6 @@ def run(x0, t0, dt, nsteps, method, ctrl_every, log_every, P_true, event_steps,
         an = (0.0, 0.0, 0.0, 0.0)
     sampled = ctrl_every > 0
     continuous = not sampled
-    yes = nsteps >= 0  # run-time True/False: literal flags would compile _eval_boundary twice
-    no = not yes
     Tc = dt * ctrl_every
     ev = 0
     ilog = 0
@@ -196,52 +196,63 @@ def run(x0, t0, dt, nsteps, method, ctrl_every, log_every, P_true, event_steps,
                 p_true[i] = P_true[ev, i]
         instant = sampled and k % ctrl_every == 0 and k < nsteps
         logging = k % log_every == 0 or k == nsteps
-        if instant or logging:
-            # the step-boundary evaluation; a log-only evaluation leaves diagnostics alone
-            dg = diag if instant else diag_log
-            _eval_boundary(t, x, yes, held, p_true, p_nom, p_fr, p_dist, p_ref, p_ctrl, p_obs,
-                           bufs, M, M0, tau, dg, dxb)
-            if sampled and not instant:
-                # log the torque actually applied: recompute the plant under the held torque
-                _eval_boundary(t, x, no, held, p_true, p_nom, p_fr, p_dist, p_ref, p_ctrl, p_obs,
-                               bufs, M, M0, tau, diag_log, dxb)
-            if logging:
-                L_t[ilog] = t
-                for i in range(NX):
-                    L_x[ilog, i] = x[i]
-                for i in range(N):
-                    L_ref[ilog, 0, i] = qr[i]
-                    L_ref[ilog, 1, i] = qdr[i]
-                    L_ref[ilog, 2, i] = qddr[i]
-                    L_tau[ilog, i] = tau[i]
-                    L_s[ilog, i] = s[i]
-                    L_gh[ilog, i] = gh[i]
-                    L_qdd[ilog, i] = qdd[i]
-                    # true lumped uncertainty, eq (3): Gamma = M0 qdd + C0 qd + G0 - tau
-                    g = h0[i] - tau[i]
-                    for j in range(N):
-                        g += M0[i, j] * qdd[j]
-                    L_gamma[ilog, i] = g
-                ilog += 1
-            if instant:
-                for i in range(N):
-                    held[i] = tau[i]
-                for i in range(2 * N, NX):
-                    x[i] += Tc * dxb[i]
-        if k == nsteps:
-            break
         for i in range(NX):
             xt[i] = x[i]
             acc[i] = 0.0
         for st in range(nst):
             ts = t + cs[st] * dt
-            _eval(ts, xt, continuous, held, p_true, p_nom, p_fr, p_dist, p_ref, p_ctrl, p_obs,
-                  bufs, M, M0, tau, diag, kk)
+            if st == 0:
+                # the first stage is at (t_k, x_k): it also serves the log and the control instant.
+                # Sampled control computes the law here at instants (and, for the log only, at
+                # logging steps: a log-only evaluation leaves the diagnostics alone).
+                ctrl = continuous or instant or logging
+                held_now = sampled and not instant
+                dg = diag if continuous or instant else diag_log
+            else:
+                ctrl = continuous
+                held_now = sampled
+                dg = diag
+            _eval(ts, xt, ctrl, held_now, held, p_true, p_nom, p_fr, p_dist, p_ref, p_ctrl, p_obs,
+                  bufs, M, M0, tau, dg, kk)
+            if st == 0:
+                if logging:
+                    L_t[ilog] = t
+                    for i in range(NX):
+                        L_x[ilog, i] = x[i]
+                    for i in range(N):
+                        L_ref[ilog, 0, i] = qr[i]
+                        L_ref[ilog, 1, i] = qdr[i]
+                        L_ref[ilog, 2, i] = qddr[i]
+                        L_tau[ilog, i] = tau[i]
+                        L_s[ilog, i] = s[i]
+                        L_gh[ilog, i] = gh[i]
+                        L_qdd[ilog, i] = qdd[i]
+                        # true lumped uncertainty, eq (3): Gamma = M0 qdd + C0 qd + G0 - tau
+                        g = h0[i] - tau[i]
+                        for j in range(N):
+                            g += M0[i, j] * qdd[j]
+                        L_gamma[ilog, i] = g
+                    ilog += 1
+                if instant:  # hold the torque; the internal states take one Euler step below
+                    for i in range(N):
+                        held[i] = tau[i]
+                    for i in range(NZ):
+                        dxb[2 * N + i] = dz[i]
+                    for i in range(NC):
+                        dxb[2 * N + NZ + i] = dxc[i]
+                if k == nsteps:
+                    break
             b = bs[st]
             a = an[st] * dt
             for i in range(NX):
                 acc[i] += b * kk[i]
                 xt[i] = x[i] + a * kk[i]
+        if k == nsteps:
+            break
+        if instant:
+            for i in range(2 * N, NX):
+                acc[i] = 0.0
+                x[i] += Tc * dxb[i]
         for i in range(NX):
             v = x[i] + dt * acc[i]
             x[i] = v
