@@ -46,6 +46,14 @@ def main(argv: list[str] | None = None) -> int:
     bp.add_argument("--controller", help="controller id (default rnftsmc)")
     bp.add_argument("--repeat", type=int, default=10)
     bp.add_argument("--json", action="store_true", help="print one JSON object instead of text")
+    wp = sub.add_parser("sweep", help="Monte Carlo sweep over the scenario's [sweep] distributions (resumable)")
+    wp.add_argument("scenario", help="built-in name or TOML file")
+    wp.add_argument("--samples", type=int, required=True)
+    wp.add_argument("--seed", type=int, default=0)
+    wp.add_argument("--workers", type=int, default=None, help="processes (default: one per core; 1: in-process)")
+    wp.add_argument("--chunk", type=int, default=8, help="samples per saved chunk (the unit of resumption)")
+    wp.add_argument("--out", required=True)
+    wp.add_argument("--no-figures", action="store_true")
     sp = sub.add_parser("scenario", help="inspect built-in scenarios")
     ssub = sp.add_subparsers(dest="scmd", required=True)
     sh = ssub.add_parser("show", help="print the fully resolved TOML of a scenario")
@@ -54,6 +62,21 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.cmd == "scenario":
             sys.stdout.write(dump_toml(load_scenario(args.scenario)))
+            return 0
+        if args.cmd == "sweep":
+            from slidingmode.studies.sweep import run_sweep
+
+            t0 = time.perf_counter()
+
+            def progress(done, total):
+                if sys.stderr.isatty():
+                    print(f"\r{done}/{total} samples", end="", file=sys.stderr, flush=True)
+
+            paths = run_sweep(load_scenario(args.scenario), args.samples, args.seed, args.out, args.workers,
+                              args.chunk, not args.no_figures, progress)
+            if sys.stderr.isatty():
+                print(file=sys.stderr)
+            print(f"wrote {len(paths)} files to {args.out} in {time.perf_counter() - t0:.1f} s")
             return 0
         if args.cmd == "bench":
             from slidingmode.bench import bench, format_bench

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 import tomllib
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 from importlib import resources
 from pathlib import Path
 
@@ -103,6 +103,7 @@ class Scenario:
     controllers: tuple[ControllerSpec, ...]
     metrics: MetricSettings = MetricSettings()
     figure_controllers: tuple[str, ...] = ()  # Figs 2-7 show these (all if empty); extended/ shows all
+    sweep: dict = field(default_factory=dict)  # Monte Carlo distributions, see slidingmode.studies.sweep
 
     def controller(self, cid: str) -> ControllerSpec:
         for c in self.controllers:
@@ -244,7 +245,7 @@ def _parse_controller(t: dict, i: int, n: int) -> ControllerSpec:
 
 def scenario_from_dict(d: dict, name: str = "scenario") -> Scenario:
     top = {"name", "description", "simulation", "initial", "nominal", "plant", "reference", "controllers", "metrics",
-           "figures"}
+           "figures", "sweep"}
     _check_keys(d, "scenario", {"simulation", "initial", "nominal", "plant", "reference", "controllers"}, top)
     sim = d["simulation"]
     _check_keys(sim, "simulation", {"horizon"}, {"dt", "method", "control_period", "log_interval", "max_abs"})
@@ -284,8 +285,11 @@ def scenario_from_dict(d: dict, name: str = "scenario") -> Scenario:
     fig_ids = figs.get("controllers", [])
     if not isinstance(fig_ids, list) or any(c not in ids for c in fig_ids):
         raise ScenarioError(f"figures.controllers must list controller ids of this scenario ({ids}), got {fig_ids!r}")
+    from slidingmode.studies.sweep import parse_sweep
+
+    sweep = _wrap("sweep", parse_sweep, d.get("sweep", {}))
     return Scenario(str(d.get("name", name)), str(d.get("description", "")), horizon, options, q0, qd0,
-                    nominal, plant, reference, specs, metrics, tuple(fig_ids))
+                    nominal, plant, reference, specs, metrics, tuple(fig_ids), sweep)
 
 
 def load_scenario(source: str | Path) -> Scenario:
@@ -341,6 +345,8 @@ def scenario_to_dict(sc: Scenario) -> dict:
         "figures": {"controllers": list(sc.figure_controllers)},
         "controllers": [],
     }
+    if sc.sweep:
+        d["sweep"] = {k: v.to_dict() for k, v in sc.sweep.items()}
     for c in sc.controllers:
         t = {"id": c.id, "label": c.label, "law": c.controller.law, "source": c.source,
              **c.controller.table(), "observer": c.observer.to_dict()}

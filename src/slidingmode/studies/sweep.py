@@ -1,0 +1,309 @@
+"""Monte Carlo robustness sweeps: ``slidingmode sweep SCENARIO --samples N --seed S --out DIR``.
+
+The scenario's ``[sweep]`` table declares the distributions (``uniform = [lo, hi]`` or
+``normal = [mean, sd]``) of
+
+- ``plant_scale``: a factor on every true-plant parameter (``TwoLinkArm.scaled``; a robot's
+  ``inertia_scale``);
+- ``q0``, ``qd0``: offsets added to each joint's initial position / velocity (one draw per joint);
+- ``disturbance_scale``: a factor on every disturbance amplitude;
+- ``load_value``: the value the first timed event sets (e.g. the load step's m2);
+- ``load_time``: the first event's time, rounded to the integration grid.
+
+Sample ``i`` draws from ``numpy.random.default_rng(SeedSequence(seed, spawn_key=(i,)))``, so it
+depends only on ``(seed, i)``: a run of N samples is the first N of any longer run, and results
+do not depend on the worker count. Every controller of the scenario runs on every sample.
+
+Outputs (all written atomically): ``runs.parquet`` (one row per sample and controller: every
+metric per joint, the sampled values, the seed and sample index), ``summary.csv`` (per controller
+and metric: mean, sd, quantiles, a 95 % confidence interval of the mean), figures (distributions
+of IAE, ITAE and the chattering index; the |e| envelope over time) and ``envelopes.npz``.
+Work is done in chunks of samples, each saved under ``DIR/chunks/`` as it finishes; a sweep killed
+at any moment and started again with the same arguments computes only the missing chunks, and its
+final files equal those of an uninterrupted run.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from dataclasses import dataclass, replace
+from functools import partial
+from pathlib import Path
+
+import numpy as np
+
+from slidingmode import metrics as mt
+from slidingmode._validate import ParameterError
+from slidingmode.io import atomic_path, write_text
+from slidingmode.simulation import Job, simulate_many
+
+KNOBS = ("plant_scale", "q0", "qd0", "disturbance_scale", "load_value", "load_time")
+ENVELOPE_DT = 0.01  # s: grid of the stored |e| envelopes
+
+
+@dataclass(frozen=True)
+class Distribution:
+    kind: str  # "uniform" or "normal"
+    a: float
+    b: float
+
+    def __post_init__(self):
+        if self.kind not in ("uniform", "normal"):
+            raise ParameterError(f"distribution must be 'uniform' or 'normal', got {self.kind!r}")
+        if self.kind == "uniform" and not self.a <= self.b:
+            raise ParameterError(f"uniform = [lo, hi] needs lo <= hi, got [{self.a!r}, {self.b!r}]")
+        if self.kind == "normal" and not self.b >= 0:
+            raise ParameterError(f"normal = [mean, sd] needs sd >= 0, got sd = {self.b!r}")
+
+    def draw(self, rng: np.random.Generator, size=None):
+        return rng.uniform(self.a, self.b, size) if self.kind == "uniform" else rng.normal(self.a, self.b, size)
+
+    def to_dict(self) -> dict:
+        return {self.kind: [self.a, self.b]}
+
+
+def parse_sweep(t: dict) -> dict[str, Distribution]:
+    """The ``[sweep]`` table: ``{knob: {uniform = [lo, hi]} | {normal = [mean, sd]}}``."""
+    if not isinstance(t, dict):
+        raise ParameterError(f"sweep must be a table, got {t!r}")
+    out = {}
+    for name, spec in t.items():
+        if name not in KNOBS:
+            raise ParameterError(f"sweep: unknown key {name!r}; known keys: {', '.join(KNOBS)}")
+        if not isinstance(spec, dict) or len(spec) != 1 or next(iter(spec)) not in ("uniform", "normal"):
+            raise ParameterError(f"sweep.{name} must be {{uniform = [lo, hi]}} or {{normal = [mean, sd]}}, got {spec!r}")
+        kind, vals = next(iter(spec.items()))
+        if not isinstance(vals, list) or len(vals) != 2 or not all(isinstance(v, int | float) for v in vals):
+            raise ParameterError(f"sweep.{name}.{kind} must be two numbers, got {vals!r}")
+        try:
+            out[name] = Distribution(kind, float(vals[0]), float(vals[1]))
+        except ParameterError as exc:
+            raise ParameterError(f"sweep.{name}: {exc}") from None
+    return out
+
+
+def draw_sample(sc, seed: int, i: int) -> dict:
+    """The sampled values of sample ``i`` (only the knobs the scenario declares)."""
+    rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(i,)))
+    n = sc.nominal.n_joints
+    values = {}
+    for name in KNOBS:  # fixed order: the draws do not depend on the table's order
+        if name in sc.sweep:
+            d = sc.sweep[name]
+            values[name] = d.draw(rng, n) if name in ("q0", "qd0") else float(d.draw(rng))
+    return values
+
+
+def perturbed_jobs(sc, values: dict) -> list[Job]:
+    """One job per controller of ``sc`` with the sampled ``values`` applied."""
+    plant = sc.plant
+    if "plant_scale" in values:
+        if values["plant_scale"] <= 0:
+            raise ParameterError(f"sweep.plant_scale drew {values['plant_scale']!r}; it must stay > 0")
+        plant = replace(plant, model=plant.model.scaled(values["plant_scale"]))
+    if "disturbance_scale" in values:
+        k = values["disturbance_scale"]
+        terms = tuple(replace(term, amplitude=term.amplitude * k) for term in plant.disturbance.terms)
+        plant = replace(plant, disturbance=replace(plant.disturbance, terms=terms))
+    if "load_value" in values or "load_time" in values:
+        if not plant.events:
+            raise ParameterError("sweep.load_value/load_time need a timed event in the scenario's plant")
+        ev = plant.events[0]
+        changes = dict(ev.set)
+        if "load_value" in values:
+            if len(changes) != 1:
+                raise ParameterError(f"sweep.load_value needs the first event to set one parameter, it sets {changes}")
+            changes = {next(iter(changes)): values["load_value"]}
+        time = ev.time
+        if "load_time" in values:
+            dt = sc.options.dt
+            time = min(max(round(values["load_time"] / dt) * dt, 0.0), sc.horizon)
+        plant = replace(plant, events=(replace(ev, time=time, set=changes), *plant.events[1:]))
+    q0 = tuple(np.add(sc.q0, values.get("q0", 0.0)))
+    qd0 = tuple(np.add(sc.qd0, values.get("qd0", 0.0)))
+    return [Job(plant, sc.nominal, s.controller, sc.reference, q0, qd0, sc.horizon, s.observer, sc.options)
+            for s in sc.controllers]
+
+
+def _reduce(r, settings) -> dict:
+    """What a worker returns per run: every metric and the |e| envelope on a coarse grid."""
+    m = mt.all_metrics(r, *settings)
+    stride = max(1, round(ENVELOPE_DT / float(r.t[1] - r.t[0])))
+    env = np.abs(r.e[::stride]).max(axis=1)
+    return {"metrics": m, "envelope": env}
+
+
+def _rows(sc, seed: int, i: int, values: dict, outs: list) -> list[dict]:
+    rows = []
+    for spec, out in zip(sc.controllers, outs, strict=True):
+        row = {"sample": i, "seed": seed, "controller": spec.id}
+        if isinstance(out, Exception):
+            row["diverged"] = True
+            row["error"] = str(out)
+        else:
+            row["diverged"] = False
+            row["error"] = ""
+            for k, v in out["metrics"].items():
+                if np.ndim(v):
+                    for j, x in enumerate(v):
+                        row[f"{k}_{j + 1}"] = float(x)
+                else:
+                    row[k] = float(v)
+        for k, v in values.items():
+            if np.ndim(v):
+                for j, x in enumerate(v):
+                    row[f"sampled_{k}_{j + 1}"] = float(x)
+            else:
+                row[f"sampled_{k}"] = float(v)
+        rows.append(row)
+    return rows
+
+
+def _fingerprint(sc, seed: int, chunk: int) -> str:
+    from slidingmode.scenario import dump_toml
+    from slidingmode.simulation.compose import package_digest
+
+    return hashlib.sha256(repr((dump_toml(sc), seed, chunk, package_digest())).encode()).hexdigest()[:16]
+
+
+def run_sweep(sc, samples: int, seed: int, out: str | Path, workers: int | None = None, chunk: int = 8,
+              figures: bool = True, progress=None) -> dict[str, Path]:
+    """Run (or resume) the sweep; returns the paths written."""
+    import pandas as pd
+
+    if not sc.sweep:
+        raise ParameterError(f"scenario {sc.name!r} has no [sweep] table of distributions")
+    for name, v in (("samples", samples), ("chunk", chunk)):
+        if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+            raise ParameterError(f"{name} must be an integer >= 1, got {v!r}")
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ParameterError(f"seed must be an integer >= 0, got {seed!r}")
+    out = Path(out)
+    cdir = out / "chunks"
+    cdir.mkdir(parents=True, exist_ok=True)
+    fp = _fingerprint(sc, seed, chunk)
+    reduce = partial(_reduce, settings=(sc.metrics.after, sc.metrics.convergence_tol, sc.metrics.reaching_tol))
+    nchunks = math.ceil(samples / chunk)
+    for c in range(nchunks):
+        base = cdir / f"chunk_{fp}_{c:05d}"
+        pq, npz = base.with_suffix(".parquet"), base.with_suffix(".npz")
+        lo, hi = c * chunk, min((c + 1) * chunk, samples)
+        if pq.exists() and npz.exists():
+            part = pd.read_parquet(pq)
+            if part["sample"].nunique() == hi - lo:  # a complete chunk of this size
+                continue
+        draws = [draw_sample(sc, seed, i) for i in range(lo, hi)]
+        jobs = [job for v in draws for job in perturbed_jobs(sc, v)]
+        outs = simulate_many(jobs, workers=workers, reduce=reduce, errors="return")
+        k = len(sc.controllers)
+        rows, envs = [], {}
+        for s, i in enumerate(range(lo, hi)):
+            chunk_outs = outs[s * k:(s + 1) * k]
+            rows += _rows(sc, seed, i, draws[s], chunk_outs)
+            for spec, o in zip(sc.controllers, chunk_outs, strict=True):
+                if not isinstance(o, Exception):
+                    envs[f"{spec.id}/{i}"] = o["envelope"]
+        with atomic_path(npz) as tmp:
+            with open(tmp, "wb") as f:
+                np.savez(f, **envs)
+        with atomic_path(pq) as tmp:
+            pd.DataFrame(rows).to_parquet(tmp, index=False)
+        if progress:
+            progress(hi, samples)
+    parts = [pd.read_parquet(cdir / f"chunk_{fp}_{c:05d}.parquet") for c in range(nchunks)]
+    runs = pd.concat(parts, ignore_index=True).sort_values(["sample", "controller"], kind="stable")
+    runs = runs[runs["sample"] < samples].reset_index(drop=True)
+    paths = {"runs": out / "runs.parquet", "summary": out / "summary.csv", "envelopes": out / "envelopes.npz",
+             "manifest": out / "sweep.json"}
+    with atomic_path(paths["runs"]) as tmp:
+        runs.to_parquet(tmp, index=False)
+    summ = summary(runs)
+    write_text(paths["summary"], summ.to_csv(index=False, float_format="%.6g"))
+    envs = {}
+    for c in range(nchunks):
+        with np.load(cdir / f"chunk_{fp}_{c:05d}.npz") as z:
+            envs.update({k: z[k] for k in z.files if int(k.split("/")[1]) < samples})
+    with atomic_path(paths["envelopes"]) as tmp:
+        with open(tmp, "wb") as f:
+            np.savez(f, **dict(sorted(envs.items())))
+    write_text(paths["manifest"], json.dumps({"scenario": sc.name, "samples": samples, "seed": seed, "chunk": chunk,
+                                              "knobs": {k: d.to_dict() for k, d in sc.sweep.items()}}, indent=2) + "\n")
+    if figures:
+        paths.update(sweep_figures(runs, envs, sc, out))
+    return paths
+
+
+def summary(runs) -> pd.DataFrame:  # noqa: F821
+    """Per controller and metric: n, mean, sd, 5/25/50/75/95 % quantiles, 95 % CI of the mean."""
+    import pandas as pd
+
+    ok = runs[~runs["diverged"]]
+    cols = [c for c in ok.columns if c not in ("sample", "seed", "controller", "diverged", "error")
+            and not c.startswith("sampled_")]
+    out = []
+    for cid, g in ok.groupby("controller", sort=False):
+        for c in cols:
+            x = g[c].to_numpy(float)
+            x = x[np.isfinite(x)]
+            if x.size == 0:
+                continue
+            sd = float(x.std(ddof=1)) if x.size > 1 else math.nan
+            half = 1.96 * sd / math.sqrt(x.size) if x.size > 1 else math.nan
+            q = np.quantile(x, [0.05, 0.25, 0.5, 0.75, 0.95])
+            out.append({"controller": cid, "metric": c, "n": int(x.size), "mean": float(x.mean()), "sd": sd,
+                        "q05": q[0], "q25": q[1], "median": q[2], "q75": q[3], "q95": q[4],
+                        "ci95_low": float(x.mean()) - half, "ci95_high": float(x.mean()) + half})
+    diverged = runs.groupby("controller", sort=False)["diverged"].sum()
+    for cid, nd in diverged.items():
+        out.append({"controller": cid, "metric": "diverged_runs", "n": int((runs["controller"] == cid).sum()),
+                    "mean": float(nd)})
+    return pd.DataFrame(out)
+
+
+def sweep_figures(runs, envs: dict, sc, out: Path) -> dict[str, Path]:
+    from slidingmode.plotting import plt
+
+    paths = {}
+    ids = [s.id for s in sc.controllers]
+    ok = runs[~runs["diverged"]]
+    n = sc.nominal.n_joints
+    for key, label in (("iae", "IAE (rad s)"), ("itae", "ITAE (rad s^2)"), ("chattering_index", "chattering (N m/s)")):
+        fig, axes = plt.subplots(1, n, figsize=(3.2 * n, 3.4), squeeze=False)
+        for j in range(n):
+            data = [ok.loc[ok["controller"] == c, f"{key}_{j + 1}"].to_numpy() for c in ids]
+            axes[0, j].boxplot(data, tick_labels=ids, showfliers=True)
+            axes[0, j].set_title(f"joint {j + 1}", fontsize=8)
+            axes[0, j].tick_params(axis="x", labelrotation=60, labelsize=6)
+            axes[0, j].set_yscale("log")
+        axes[0, 0].set_ylabel(label)
+        fig.suptitle(f"{sc.name}: {label} over {runs['sample'].nunique()} samples", fontsize=9)
+        fig.subplots_adjust(bottom=0.3, wspace=0.35)
+        p = out / f"sweep_{key}.png"
+        with atomic_path(p) as tmp:
+            fig.savefig(tmp, format="png", dpi=120)
+        plt.close(fig)
+        paths[f"sweep_{key}.png"] = p
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    for c in ids:
+        curves = [v for k, v in envs.items() if k.split("/")[0] == c]
+        if not curves:
+            continue
+        m = min(len(v) for v in curves)
+        arr = np.stack([v[:m] for v in curves])
+        t = np.arange(m) * ENVELOPE_DT
+        line, = ax.plot(t, np.median(arr, axis=0), lw=0.9, label=c)
+        ax.fill_between(t, np.quantile(arr, 0.05, axis=0), np.quantile(arr, 0.95, axis=0), color=line.get_color(),
+                        alpha=0.15)
+    ax.set_yscale("log")
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("max_i |e_i| (rad): median, 5-95 %")
+    ax.legend(fontsize=6)
+    fig.subplots_adjust(bottom=0.15)
+    p = out / "sweep_envelope.png"
+    with atomic_path(p) as tmp:
+        fig.savefig(tmp, format="png", dpi=120)
+    plt.close(fig)
+    paths["sweep_envelope.png"] = p
+    return paths
