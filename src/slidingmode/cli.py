@@ -12,11 +12,21 @@ from slidingmode.scenario import BUILTIN, dump_toml, load_scenario
 from slidingmode.simulation import SimulationDivergedError
 
 
-def _run(source: str, out: str, figures: bool, controllers: list[str] | None, mujoco: bool = False) -> int:
+def _load(source: str, extra: str | None):
+    sc = load_scenario(source)
+    if extra:
+        from slidingmode.studies.tune import merge_controllers
+
+        sc = merge_controllers(sc, extra)
+    return sc
+
+
+def _run(source: str, out: str, figures: bool, controllers: list[str] | None, mujoco: bool = False,
+         extra: str | None = None) -> int:
     from slidingmode.experiment import format_table, mujoco_comparison, run_scenario, table1_rows, write_outputs
 
     t0 = time.perf_counter()
-    sc = load_scenario(source)
+    sc = _load(source, extra)
     run = run_scenario(sc, controllers, theory=controllers is None)
     if mujoco:
         run.engines = mujoco_comparison(sc)
@@ -41,6 +51,8 @@ def main(argv: list[str] | None = None) -> int:
     rn.add_argument("--out", required=True)
     rn.add_argument("--no-figures", action="store_true")
     rn.add_argument("--controller", action="append")
+    rn.add_argument("--controllers", metavar="FILE",
+                    help="add the [[controllers]] of a TOML fragment (e.g. tune's best.toml)")
     bp = sub.add_parser("bench", help="time one run of a scenario's controller (min and median of N, once compiled)")
     bp.add_argument("scenario", nargs="?", default="sun2022", help="built-in name or TOML file (default sun2022)")
     bp.add_argument("--controller", help="controller id (default rnftsmc)")
@@ -54,6 +66,14 @@ def main(argv: list[str] | None = None) -> int:
     wp.add_argument("--chunk", type=int, default=8, help="samples per saved chunk (the unit of resumption)")
     wp.add_argument("--out", required=True)
     wp.add_argument("--no-figures", action="store_true")
+    wp.add_argument("--controllers", metavar="FILE", help="add the [[controllers]] of a TOML fragment")
+    tp = sub.add_parser("tune", help="tune one controller's gains with Optuna (resumable through its storage)")
+    tp.add_argument("scenario")
+    tp.add_argument("--controller", required=True)
+    tp.add_argument("--trials", type=int, required=True, help="completed trials to reach (a rerun continues)")
+    tp.add_argument("--storage", help="Optuna storage URL (default: SQLite in --out)")
+    tp.add_argument("--seed", type=int, default=0)
+    tp.add_argument("--out", required=True)
     sp = sub.add_parser("scenario", help="inspect built-in scenarios")
     ssub = sp.add_subparsers(dest="scmd", required=True)
     sh = ssub.add_parser("show", help="print the fully resolved TOML of a scenario")
@@ -72,11 +92,19 @@ def main(argv: list[str] | None = None) -> int:
                 if sys.stderr.isatty():
                     print(f"\r{done}/{total} samples", end="", file=sys.stderr, flush=True)
 
-            paths = run_sweep(load_scenario(args.scenario), args.samples, args.seed, args.out, args.workers,
+            paths = run_sweep(_load(args.scenario, args.controllers), args.samples, args.seed, args.out, args.workers,
                               args.chunk, not args.no_figures, progress)
             if sys.stderr.isatty():
                 print(file=sys.stderr)
             print(f"wrote {len(paths)} files to {args.out} in {time.perf_counter() - t0:.1f} s")
+            return 0
+        if args.cmd == "tune":
+            from slidingmode.studies.tune import run_tune
+
+            res = run_tune(load_scenario(args.scenario), args.controller, args.trials, args.out, args.storage,
+                           args.seed)
+            print(f"{res['trials']} trials in {res['storage']}; best objective {res['best_value']:.6g} with "
+                  f"{res['best_params']}; wrote {res['paths']['best']}")
             return 0
         if args.cmd == "bench":
             from slidingmode.bench import bench, format_bench
@@ -85,7 +113,8 @@ def main(argv: list[str] | None = None) -> int:
             print(json.dumps(b) if args.json else format_bench(b))
             return 0
         source = args.scenario if args.cmd == "reproduce" else args.file
-        return _run(source, args.out, not args.no_figures, args.controller, getattr(args, "mujoco", False))
+        return _run(source, args.out, not args.no_figures, args.controller, getattr(args, "mujoco", False),
+                    getattr(args, "controllers", None))
     except (ParameterError, SimulationDivergedError) as exc:
         print(f"slidingmode: error: {exc}", file=sys.stderr)
         return 2

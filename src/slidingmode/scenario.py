@@ -104,6 +104,7 @@ class Scenario:
     metrics: MetricSettings = MetricSettings()
     figure_controllers: tuple[str, ...] = ()  # Figs 2-7 show these (all if empty); extended/ shows all
     sweep: dict = field(default_factory=dict)  # Monte Carlo distributions, see slidingmode.studies.sweep
+    tuning: dict = field(default_factory=dict)  # objective weights, see slidingmode.studies.tune
 
     def controller(self, cid: str) -> ControllerSpec:
         for c in self.controllers:
@@ -245,7 +246,7 @@ def _parse_controller(t: dict, i: int, n: int) -> ControllerSpec:
 
 def scenario_from_dict(d: dict, name: str = "scenario") -> Scenario:
     top = {"name", "description", "simulation", "initial", "nominal", "plant", "reference", "controllers", "metrics",
-           "figures", "sweep"}
+           "figures", "sweep", "tuning"}
     _check_keys(d, "scenario", {"simulation", "initial", "nominal", "plant", "reference", "controllers"}, top)
     sim = d["simulation"]
     _check_keys(sim, "simulation", {"horizon"}, {"dt", "method", "control_period", "log_interval", "max_abs"})
@@ -288,8 +289,11 @@ def scenario_from_dict(d: dict, name: str = "scenario") -> Scenario:
     from slidingmode.studies.sweep import parse_sweep
 
     sweep = _wrap("sweep", parse_sweep, d.get("sweep", {}))
+    tuning = d.get("tuning", {})
+    _check_keys(tuning, "tuning", set(), {"itae", "chattering", "torque", "penalty"})
+    tuning = {k: _wrap(f"tuning.{k}", nonnegative, f"tuning.{k}", v) for k, v in tuning.items()}
     return Scenario(str(d.get("name", name)), str(d.get("description", "")), horizon, options, q0, qd0,
-                    nominal, plant, reference, specs, metrics, tuple(fig_ids), sweep)
+                    nominal, plant, reference, specs, metrics, tuple(fig_ids), sweep, tuning)
 
 
 def load_scenario(source: str | Path) -> Scenario:
@@ -347,6 +351,8 @@ def scenario_to_dict(sc: Scenario) -> dict:
     }
     if sc.sweep:
         d["sweep"] = {k: v.to_dict() for k, v in sc.sweep.items()}
+    if sc.tuning:
+        d["tuning"] = dict(sc.tuning)
     for c in sc.controllers:
         t = {"id": c.id, "label": c.label, "law": c.controller.law, "source": c.source,
              **c.controller.table(), "observer": c.observer.to_dict()}
