@@ -128,12 +128,20 @@ def format_table(rows: list[dict]) -> str:
     def pct(a, b):
         return f"{100 * (a - b) / b:+.1f}%" if b else ""
 
+    recon = []
     for r in rows:
         pi, pt = r["paper_iae"], r["paper_itae"]
+        cid = r["controller"]
+        if "(reconstruction)" in r["label"]:
+            cid += "*"
+            if r["controller"] not in recon:
+                recon.append(r["controller"])
         lines.append(
-            f"{r['controller']:<16}{r['joint']:>6}{r['iae']:>10.4f}{_fmt(pi):>9}{pct(r['iae'], pi) if pi else '':>8}"
+            f"{cid:<16}{r['joint']:>6}{r['iae']:>10.4f}{_fmt(pi):>9}{pct(r['iae'], pi) if pi else '':>8}"
             f"{r['itae']:>10.4f}{_fmt(pt):>9}{pct(r['itae'], pt) if pt else '':>8}"
         )
+    if recon:
+        lines.append(f"* reconstruction (the paper's comparison controllers; see report.md): {', '.join(recon)}")
     return "\n".join(lines)
 
 
