@@ -249,13 +249,14 @@ def scenario_from_dict(d: dict, name: str = "scenario") -> Scenario:
            "figures", "sweep", "tuning"}
     _check_keys(d, "scenario", {"simulation", "initial", "nominal", "plant", "reference", "controllers"}, top)
     sim = d["simulation"]
-    _check_keys(sim, "simulation", {"horizon"}, {"dt", "method", "control_period", "log_interval", "max_abs"})
+    realism = {"torque_limit", "delay", "q_noise", "q_quantum", "velocity_filter", "seed"}
+    _check_keys(sim, "simulation", {"horizon"}, {"dt", "method", "control_period", "log_interval", "max_abs"} | realism)
     cp = sim.get("control_period", 0.0)
     if not isinstance(cp, int | float) or isinstance(cp, bool) or not math.isfinite(cp) or cp < 0:
         raise ScenarioError(f"simulation.control_period must be >= 0 (0 = continuous-time control), got {cp!r}")
     options = _wrap("simulation", SimOptions, dt=sim.get("dt", 1e-4), method=sim.get("method", "rk4"),
                     control_period=None if cp == 0 else float(cp), log_interval=sim.get("log_interval", 1e-3),
-                    max_abs=sim.get("max_abs", 1e6))
+                    max_abs=sim.get("max_abs", 1e6), **{k: sim[k] for k in realism if k in sim})
     horizon = _wrap("simulation.horizon", positive, "simulation.horizon", sim["horizon"])
     _wrap("simulation.horizon", options.steps_per, "simulation.horizon", horizon)
     nom = d["nominal"]
@@ -323,6 +324,10 @@ def _arm_dict(arm) -> dict:
             "payload_com": list(arm.payload_com)}
 
 
+def _plain(v):
+    return list(v) if isinstance(v, tuple) else v
+
+
 def scenario_to_dict(sc: Scenario) -> dict:
     o = sc.options
     d: dict = {
@@ -330,7 +335,10 @@ def scenario_to_dict(sc: Scenario) -> dict:
         "description": sc.description,
         "simulation": {"horizon": sc.horizon, "dt": o.dt, "method": o.method,
                        "control_period": o.control_period or 0.0, "log_interval": o.log_interval,
-                       "max_abs": o.max_abs},
+                       "max_abs": o.max_abs, "delay": o.delay, "q_noise": _plain(o.q_noise),
+                       "q_quantum": _plain(o.q_quantum), "seed": o.seed,
+                       **({"torque_limit": _plain(o.torque_limit)} if o.torque_limit is not None else {}),
+                       **({"velocity_filter": o.velocity_filter} if o.velocity_filter is not None else {})},
         "initial": {"q": list(sc.q0), "qd": list(sc.qd0)},
         "nominal": _arm_dict(sc.nominal),
         "plant": {

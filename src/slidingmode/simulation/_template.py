@@ -41,7 +41,7 @@ def _eval_py(t, x, compute_ctrl, use_held, held, p_true, p_nom, p_fr, p_dist, p_
     writes dx = (qd, qdd, dz, dxc), with dz = dxc = 0 under a held torque (sampled control
     advances those states by forward Euler at its instants). ``bufs`` holds the signal buffers
     (a tuple, to keep the argument list short)."""
-    q, qd, z, xc, qr, qdr, qddr, h0, gh, s, h, fr, d, rhs, qdd, dz, dxc, wl, wo, tlast = bufs
+    q, qd, z, xc, qr, qdr, qddr, h0, gh, s, h, fr, d, rhs, qdd, dz, dxc, wl, wo, tlast, qm, qdm, tauc, tlim, meas = bufs
     for i in range(N):
         q[i] = x[i]
         qd[i] = x[N + i]
@@ -50,13 +50,24 @@ def _eval_py(t, x, compute_ctrl, use_held, held, p_true, p_nom, p_fr, p_dist, p_
     for i in range(NC):
         xc[i] = x[2 * N + NZ + i]
     if compute_ctrl:
+        if meas[0] != 0.0:  # the controller sees the measured state (sampled control's sensor model)
+            for i in range(N):
+                q[i] = qm[i]
+                qd[i] = qdm[i]
         if t != tlast[0]:  # time-only terms once per distinct stage time (RK4 stages 2 and 3 share one)
             reference(t, p_ref, qr, qdr, qddr)
             tlast[0] = t
         nominal_dynamics(q, qd, p_nom, M0, h0)
         observer_output(q, qd, z, p_obs, gh)
         control_law(t, q, qd, qr, qdr, qddr, M0, h0, gh, xc, p_ctrl, tau, s, dxc, diag, wl)
+        for i in range(N):  # actuator saturation (infinite limits: off)
+            tau[i] = min(max(tau[i], -tlim[i]), tlim[i])
+            tauc[i] = tau[i]
         observer_deriv(q, qd, z, tau, gh, M0, h0, p_obs, dz, wo)
+        if meas[0] != 0.0:  # the plant runs on the true state
+            for i in range(N):
+                q[i] = x[i]
+                qd[i] = x[N + i]
     if use_held:
         for i in range(N):
             tau[i] = held[i]
@@ -94,7 +105,7 @@ def _keep_alive(owners):
 @njit(cache=True)
 def run(x0, t0, dt, nsteps, method, ctrl_every, log_every, P_true, event_steps,
         p_nom, p_fr, p_dist, p_ref, p_ctrl, p_obs, max_abs,
-        L_t, L_x, L_ref, L_tau, L_s, L_gh, L_gamma, L_qdd, diag):
+        L_t, L_x, L_ref, L_tau, L_s, L_gh, L_gamma, L_qdd, diag, knobs):
     """Integrate the closed loop with fixed steps. method: 0 = RK4, 1 = forward Euler.
 
     ctrl_every = 0: continuous-time control (evaluated at every stage);
@@ -150,7 +161,30 @@ def run(x0, t0, dt, nsteps, method, ctrl_every, log_every, P_true, event_steps,
     held = borrow_fixed(held_, N)
     tlast_ = np.full(2, np.nan)  # times at which the reference and the disturbance were last evaluated
     tlast = borrow_fixed(tlast_, 2)
-    bufs = (q, qd, z, xc, qr, qdr, qddr, h0, gh, s, h, fr, d, rhs, qdd, dz, dxc, wl, wo, tlast)
+    qm_ = np.zeros(N)  # the measured state the controller sees at sampled instants
+    qm = borrow_fixed(qm_, N)
+    qdm_ = np.zeros(N)
+    qdm = borrow_fixed(qdm_, N)
+    qprev_ = np.zeros(N)
+    qprev = borrow_fixed(qprev_, N)
+    tauc_ = np.zeros(N)  # the torque the law computed (before a hold or a delay)
+    tauc = borrow_fixed(tauc_, N)
+    tdel_ = np.zeros(N)  # with a one-sample delay: the torque computed at the previous instant
+    tdel = borrow_fixed(tdel_, N)
+    tlim_ = np.empty(N)
+    tlim = borrow_fixed(tlim_, N)
+    meas_ = np.zeros(1)
+    meas = borrow_fixed(meas_, 1)
+    for i in range(N):
+        tlim[i] = knobs[4 + 2 * N + i]
+    measure = knobs[0] != 0.0
+    vel_tau = knobs[1]
+    delay = knobs[2] != 0.0
+    if measure:
+        np.random.seed(int(knobs[3]))
+    first_instant = True
+    bufs = (q, qd, z, xc, qr, qdr, qddr, h0, gh, s, h, fr, d, rhs, qdd, dz, dxc, wl, wo, tlast, qm, qdm, tauc, tlim,
+            meas)
     x_ = x0.copy()
     x = borrow_fixed(x_, NX)
     xt_ = np.empty(NX)
@@ -206,8 +240,27 @@ def run(x0, t0, dt, nsteps, method, ctrl_every, log_every, P_true, event_steps,
                 # Sampled control computes the law here at instants (and, for the log only, at
                 # logging steps: a log-only evaluation leaves the diagnostics alone).
                 ctrl = continuous or instant or logging
-                held_now = sampled and not instant
+                held_now = sampled and not (instant and not delay)
                 dg = diag if continuous or instant else diag_log
+                meas[0] = 1.0 if measure and instant else 0.0
+                if instant and measure:
+                    for i in range(N):  # encoder: quantized angle plus seeded noise
+                        v = x[i]
+                        qq = knobs[4 + i]
+                        if qq > 0.0:
+                            v = math.floor(v / qq + 0.5) * qq
+                        v += knobs[4 + N + i] * np.random.standard_normal()
+                        if vel_tau >= 0.0:  # velocity from the measured angle: difference, first-order filter
+                            raw = 0.0 if first_instant else (v - qprev[i]) / Tc
+                            qdm[i] += Tc / (vel_tau + Tc) * (raw - qdm[i])
+                        else:
+                            qdm[i] = x[N + i]
+                        qprev[i] = v
+                        qm[i] = v
+                    first_instant = False
+                if instant and delay:  # apply the torque computed one sample ago
+                    for i in range(N):
+                        held[i] = tdel[i]
             else:
                 ctrl = continuous
                 held_now = sampled
@@ -235,7 +288,10 @@ def run(x0, t0, dt, nsteps, method, ctrl_every, log_every, P_true, event_steps,
                     ilog += 1
                 if instant:  # hold the torque; the internal states take one Euler step below
                     for i in range(N):
-                        held[i] = tau[i]
+                        if delay:
+                            tdel[i] = tauc[i]
+                        else:
+                            held[i] = tau[i]
                     for i in range(NZ):
                         dxb[2 * N + i] = dz[i]
                     for i in range(NC):
@@ -257,11 +313,11 @@ def run(x0, t0, dt, nsteps, method, ctrl_every, log_every, P_true, event_steps,
             v = x[i] + dt * acc[i]
             x[i] = v
             if not math.isfinite(v):
-                _keep_alive((q_, qd_, z_, xc_, qr_, qdr_, qddr_, h0_, gh_, s_, h_, fr_, d_, rhs_, qdd_, dz_, dxc_, wl_, wo_, M_, M0_, tau_, held_, x_, xt_, kk_, acc_, dxb_, diag_log_, p_true_, tlast_))
+                _keep_alive((q_, qd_, z_, xc_, qr_, qdr_, qddr_, h0_, gh_, s_, h_, fr_, d_, rhs_, qdd_, dz_, dxc_, wl_, wo_, M_, M0_, tau_, held_, x_, xt_, kk_, acc_, dxb_, diag_log_, p_true_, tlast_, qm_, qdm_, qprev_, tauc_, tdel_, tlim_, meas_))
                 return 1, k + 1, i, v
             if i < 2 * N and abs(v) > max_abs:
-                _keep_alive((q_, qd_, z_, xc_, qr_, qdr_, qddr_, h0_, gh_, s_, h_, fr_, d_, rhs_, qdd_, dz_, dxc_, wl_, wo_, M_, M0_, tau_, held_, x_, xt_, kk_, acc_, dxb_, diag_log_, p_true_, tlast_))
+                _keep_alive((q_, qd_, z_, xc_, qr_, qdr_, qddr_, h0_, gh_, s_, h_, fr_, d_, rhs_, qdd_, dz_, dxc_, wl_, wo_, M_, M0_, tau_, held_, x_, xt_, kk_, acc_, dxb_, diag_log_, p_true_, tlast_, qm_, qdm_, qprev_, tauc_, tdel_, tlim_, meas_))
                 return 2, k + 1, i, v
-    _keep_alive((q_, qd_, z_, xc_, qr_, qdr_, qddr_, h0_, gh_, s_, h_, fr_, d_, rhs_, qdd_, dz_, dxc_, wl_, wo_, M_, M0_, tau_, held_, x_, xt_, kk_, acc_, dxb_, diag_log_, p_true_, tlast_))
+    _keep_alive((q_, qd_, z_, xc_, qr_, qdr_, qddr_, h0_, gh_, s_, h_, fr_, d_, rhs_, qdd_, dz_, dxc_, wl_, wo_, M_, M0_, tau_, held_, x_, xt_, kk_, acc_, dxb_, diag_log_, p_true_, tlast_, qm_, qdm_, qprev_, tauc_, tdel_, tlim_, meas_))
     return 0, nsteps, -1, 0.0
 '''

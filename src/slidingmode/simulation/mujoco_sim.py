@@ -55,6 +55,9 @@ def simulate_mujoco(plant, nominal, controller, reference, *, q0, qd0, horizon: 
     if options.control_period is None:
         options = SimOptions(dt=options.dt, method=options.method, control_period=max(options.dt, 1e-3),
                              log_interval=options.log_interval, max_abs=options.max_abs)
+    if options.measures() or options.delay or options.torque_limit is not None:
+        raise ParameterError("simulate_mujoco does not model delay, sensor noise, quantization, velocity "
+                             "filtering or torque limits yet; use simulate for those")
     if not isinstance(plant.model, TwoLinkArm):
         raise ParameterError(f"simulate_mujoco supports the TwoLinkArm plant, got {type(plant.model).__name__}")
     n = plant.n_joints

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from slidingmode._validate import ParameterError, joint_vector, positive
+from slidingmode._validate import ParameterError, joint_vector, nonnegative, positive
 from slidingmode.observers import NoObserver
 from slidingmode.plants.true_plant import TruePlant
 from slidingmode.reference import Reference
@@ -38,6 +38,18 @@ class SimOptions:
       of ``dt`` for sampled-data control with a zero-order hold.
     - ``log_interval``: logging period (s), a whole multiple of ``dt`` (default 1 ms).
     - ``max_abs``: a joint position or velocity beyond this stops the run as diverged.
+
+    Realism of the control (all off by default, so the paper's reading is unchanged):
+
+    - ``torque_limit``: actuator saturation ``|tau_i| <= limit`` (N m; a number or one per joint);
+    - the following need sampled control (``control_period``): ``delay`` (the torque computed at
+      an instant is applied from the next one: a one-sample computation delay; zero torque
+      before the first), ``q_noise`` (sd of Gaussian noise on the measured q, rad, seeded by
+      ``seed``), ``q_quantum`` (encoder resolution, rad: the measured q is the angle rounded to
+      it, plus the noise), ``velocity_filter`` (a time constant, s: the controller's velocity is
+      the difference of successive measured angles through a first-order low-pass filter, from
+      0 at the first instant, instead of the true velocity). The observer sees the same
+      measurements and the computed (saturated) torque.
     """
 
     dt: float = 1e-4
@@ -45,6 +57,12 @@ class SimOptions:
     control_period: float | None = None
     log_interval: float = 1e-3
     max_abs: float = 1e6
+    torque_limit: float | tuple | None = None
+    delay: bool = False
+    q_noise: float | tuple = 0.0
+    q_quantum: float | tuple = 0.0
+    velocity_filter: float | None = None
+    seed: int = 0
 
     def __post_init__(self):
         object.__setattr__(self, "dt", positive("dt", self.dt))
@@ -56,6 +74,41 @@ class SimOptions:
         object.__setattr__(self, "log_interval", positive("log_interval", self.log_interval))
         self.steps_per("log_interval", self.log_interval)
         object.__setattr__(self, "max_abs", positive("max_abs", self.max_abs))
+        for name in ("torque_limit", "q_noise", "q_quantum"):
+            if isinstance(getattr(self, name), list | np.ndarray):
+                object.__setattr__(self, name, tuple(float(v) for v in getattr(self, name)))
+        if not isinstance(self.delay, bool):
+            raise ParameterError(f"delay must be true or false, got {self.delay!r}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ParameterError(f"seed must be an integer >= 0, got {self.seed!r}")
+        if self.velocity_filter is not None:
+            object.__setattr__(self, "velocity_filter", nonnegative("velocity_filter", self.velocity_filter))
+        for name in ("q_noise", "q_quantum"):
+            for i, v in enumerate(np.atleast_1d(getattr(self, name))):
+                nonnegative(f"{name}[{i}]" if np.ndim(getattr(self, name)) else name, v)
+        if self.torque_limit is not None:
+            for i, v in enumerate(np.atleast_1d(self.torque_limit)):
+                positive(f"torque_limit[{i}]" if np.ndim(self.torque_limit) else "torque_limit", v)
+        if self.measures() or self.delay:
+            if self.control_period is None:
+                raise ParameterError("delay, q_noise, q_quantum and velocity_filter need sampled control: "
+                                     "set control_period (a whole multiple of dt)")
+
+    def measures(self) -> bool:
+        """Whether the controller sees a measured state rather than the true one."""
+        return bool(np.any(np.asarray(self.q_noise) > 0) or np.any(np.asarray(self.q_quantum) > 0)
+                    or self.velocity_filter is not None)
+
+    def knobs(self, n: int) -> np.ndarray:
+        """The realism settings as the loop's ``knobs`` array (see the loop's ``run``)."""
+        limit = np.inf if self.torque_limit is None else self.torque_limit
+        return np.concatenate([
+            [float(self.measures()), -1.0 if self.velocity_filter is None else self.velocity_filter,
+             float(self.delay), float(self.seed)],
+            joint_vector("q_quantum", self.q_quantum, n), joint_vector("q_noise", self.q_noise, n),
+            np.broadcast_to(np.asarray(limit, dtype=float), (n,)) if self.torque_limit is None
+            else joint_vector("torque_limit", self.torque_limit, n),
+        ]).astype(np.float64)
 
     def steps_per(self, name: str, period: float) -> int:
         k = period / self.dt
@@ -174,7 +227,7 @@ def simulate(
     diag = np.zeros(nd)
     args = (x0, float(t0), options.dt, nsteps, METHODS[options.method], ctrl_every, log_every, P_true, event_steps,
             nominal.pack(), plant.friction.pack(), plant.disturbance.pack(), reference.pack(), controller.pack(),
-            observer.pack(), options.max_abs, L_t, L_x, L_ref, L_tau, L_s, L_gh, L_gamma, L_qdd, diag)
+            observer.pack(), options.max_abs, L_t, L_x, L_ref, L_tau, L_s, L_gh, L_gamma, L_qdd, diag, options.knobs(n))
     misses = sum(run.stats.cache_misses.values())
     hits = sum(run.stats.cache_hits.values())
     t_start = time.perf_counter()
