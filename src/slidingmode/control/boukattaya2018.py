@@ -25,8 +25,9 @@ from numba import njit
 
 from slidingmode._validate import ParameterError, all_positive, joint_vector
 from slidingmode.control.base import ControlLaw, as_array, check_switching
-from slidingmode.control.nftsmc import NFTSManifold, nftsm_terms
+from slidingmode.control.nftsmc import NFTSManifold, nftsm_all
 from slidingmode.control.switching import Sign, SwitchingFunction, switch, switching_from_table
+from slidingmode.control.yang2011 import state_regressor
 from slidingmode.linalg import finish_torque, sym_eigmin
 
 VARIANTS = ("joint", "norm")
@@ -37,8 +38,7 @@ def boukattaya_joint_law(t, q, qd, qr, qdr, qddr, M0, h0, gh, xc, p, tau, s, dxc
     """``p = (K1, K2, alpha, beta, K, mu0, mu1, mu2, switching...)``; ``xc = (a0, a1, a2)`` per joint."""
     n = q.shape[0]
     v = work
-    for i in range(n):
-        s[i], v[i] = nftsm_terms(q[i] - qr[i], qd[i] - qdr[i], p[i], p[n + i], p[2 * n + i], p[3 * n + i])
+    nftsm_all(q, qd, qr, qdr, p, s, v)
     o = 5 * n
     sw = tau
     switch(s, p, o + 3, sw)
@@ -60,15 +60,11 @@ def boukattaya_norm_law(t, q, qd, qr, qdr, qddr, M0, h0, gh, xc, p, tau, s, dxc,
     """``p`` as for the joint variant; ``xc = (b0, b1, b2)``; ``work``: n + n * n."""
     n = q.shape[0]
     v = work
-    qn = 0.0
-    qdn = 0.0
+    nftsm_all(q, qd, qr, qdr, p, s, v)
+    qn, qdn = state_regressor(q, qd)
     sn = 0.0
     for i in range(n):
-        s[i], v[i] = nftsm_terms(q[i] - qr[i], qd[i] - qdr[i], p[i], p[n + i], p[2 * n + i], p[3 * n + i])
-        qn += q[i] * q[i]
-        qdn += qd[i] * qd[i]
         sn += s[i] * s[i]
-    qn = math.sqrt(qn)
     sn = math.sqrt(sn)
     minv = 1.0 / sym_eigmin(M0, work[n:])
     khat = minv * (xc[0] + xc[1] * qn + xc[2] * qdn)

@@ -51,6 +51,15 @@ def nftsm_terms(e, ed, k1, k2, a, b):
 
 
 @njit(forceinline=True)
+def nftsm_all(q, qd, qr, qdr, p, s, v):
+    """Eqs (4) and (8) for every joint: ``s`` and the bracket of eq (8) into ``v``.
+    ``p`` starts with ``K1, K2, alpha, beta`` (n each)."""
+    n = q.shape[0]
+    for i in range(n):
+        s[i], v[i] = nftsm_terms(q[i] - qr[i], qd[i] - qdr[i], p[i], p[n + i], p[2 * n + i], p[3 * n + i])
+
+
+@njit(forceinline=True)
 def nftsm_surface(e, ed, p, s):
     """Eq (4) for all joints. ``p`` starts with ``K1, K2, alpha, beta`` (n each)."""
     n = e.shape[0]
@@ -66,8 +75,7 @@ def nftsmc_law(t, q, qd, qr, qdr, qddr, M0, h0, gh, xc, p, tau, s, dxc, diag, wo
     """
     n = q.shape[0]
     v = work
-    for i in range(n):
-        s[i], v[i] = nftsm_terms(q[i] - qr[i], qd[i] - qdr[i], p[i], p[n + i], p[2 * n + i], p[3 * n + i])
+    nftsm_all(q, qd, qr, qdr, p, s, v)
     sw = tau  # tau is free until finish_torque
     switch(s, p, 6 * n, sw)
     for i in range(n):

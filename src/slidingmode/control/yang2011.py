@@ -22,9 +22,21 @@ from numba import njit
 
 from slidingmode._validate import ParameterError, all_positive, joint_vector, nonnegative
 from slidingmode.control.base import ControlLaw, as_array, check_switching
-from slidingmode.control.nftsmc import NFTSManifold, nftsm_terms
+from slidingmode.control.nftsmc import NFTSManifold, nftsm_all
 from slidingmode.control.switching import Fraction, SwitchingFunction, switch, switching_from_table
 from slidingmode.linalg import finish_torque, sym_eigmin
+
+
+@njit(forceinline=True)
+def state_regressor(q, qd):
+    """``(||q||, ||qd||^2)``: with 1, the regressor ``psi`` of the uncertainty bound ``rho``
+    (also the "norm" variant of the Boukattaya 2018 reconstruction)."""
+    qn = 0.0
+    qdn = 0.0
+    for i in range(q.shape[0]):
+        qn += q[i] * q[i]
+        qdn += qd[i] * qd[i]
+    return math.sqrt(qn), qdn
 
 
 @njit(forceinline=True)
@@ -32,14 +44,10 @@ def yang2011_law(t, q, qd, qr, qdr, qddr, M0, h0, gh, xc, p, tau, s, dxc, diag, 
     """``p = (K1, K2, alpha, beta, K, eta, b0, b1, b2, switching...)``; ``work``: n + n * n."""
     n = q.shape[0]
     v = work
-    qn = 0.0
-    qdn = 0.0
-    for i in range(n):
-        s[i], v[i] = nftsm_terms(q[i] - qr[i], qd[i] - qdr[i], p[i], p[n + i], p[2 * n + i], p[3 * n + i])
-        qn += q[i] * q[i]
-        qdn += qd[i] * qd[i]
+    nftsm_all(q, qd, qr, qdr, p, s, v)
+    qn, qdn = state_regressor(q, qd)
     o = 6 * n
-    rho = (p[o] + p[o + 1] * math.sqrt(qn) + p[o + 2] * qdn) / sym_eigmin(M0, work[n:])
+    rho = (p[o] + p[o + 1] * qn + p[o + 2] * qdn) / sym_eigmin(M0, work[n:])
     sw = tau
     switch(s, p, o + 3, sw)
     for i in range(n):
