@@ -54,46 +54,41 @@ def _transforms(q, p, n, R, P):
             P[i, r] = p[o + 9 + r]
 
 
+@njit(forceinline=True)
+def _motion_to_child(R, P, i, w0, w1, w2, v0, v1, v2):
+    """A motion vector ``(w; v)`` of joint i's parent frame in joint i's frame:
+    ``w' = R^T w``, ``v' = R^T (v + w x p)``."""
+    px, py, pz = P[i, 0], P[i, 1], P[i, 2]
+    u0 = v0 + w1 * pz - w2 * py
+    u1 = v1 + w2 * px - w0 * pz
+    u2 = v2 + w0 * py - w1 * px
+    return (R[i, 0] * w0 + R[i, 3] * w1 + R[i, 6] * w2,
+            R[i, 1] * w0 + R[i, 4] * w1 + R[i, 7] * w2,
+            R[i, 2] * w0 + R[i, 5] * w1 + R[i, 8] * w2,
+            R[i, 0] * u0 + R[i, 3] * u1 + R[i, 6] * u2,
+            R[i, 1] * u0 + R[i, 4] * u1 + R[i, 7] * u2,
+            R[i, 2] * u0 + R[i, 5] * u1 + R[i, 8] * u2)
+
+
 @njit
-def _rnea(p, n, R, P, qd, qdd, gravity, velocity, tau, V, A, F):
-    """Torques ``tau`` for ``(qd, qdd)`` on the transforms ``R, P``; ``gravity``/``velocity``
-    switch those terms off (for the columns of M). ``V, A, F``: (n, 6) scratch."""
-    g0 = p[1] if gravity else 0.0
-    g1 = p[2] if gravity else 0.0
-    g2 = p[3] if gravity else 0.0
+def _rnea(p, n, R, P, qd, qdd, tau, V, A, F):
+    """Torques ``tau`` for ``(qd, qdd)`` with gravity on the transforms ``R, P``.
+    ``V, A, F``: (n, 6) scratch."""
     for i in range(n):
         o = HEADER + JOINT_SIZE * i
         ax, ay, az = p[o + 12], p[o + 13], p[o + 14]
-        px, py, pz = P[i, 0], P[i, 1], P[i, 2]
         if i == 0:
             pw0 = pw1 = pw2 = pv0 = pv1 = pv2 = 0.0
             aw0 = aw1 = aw2 = 0.0
-            al0, al1, al2 = -g0, -g1, -g2
+            al0, al1, al2 = -p[1], -p[2], -p[3]  # gravity as a base acceleration of -g
         else:
             pw0, pw1, pw2 = V[i - 1, 0], V[i - 1, 1], V[i - 1, 2]
             pv0, pv1, pv2 = V[i - 1, 3], V[i - 1, 4], V[i - 1, 5]
             aw0, aw1, aw2 = A[i - 1, 0], A[i - 1, 1], A[i - 1, 2]
             al0, al1, al2 = A[i - 1, 3], A[i - 1, 4], A[i - 1, 5]
-        # parent motion to this frame: w' = R^T w, v' = R^T (v + w x p)
-        u0 = pv0 + pw1 * pz - pw2 * py
-        u1 = pv1 + pw2 * px - pw0 * pz
-        u2 = pv2 + pw0 * py - pw1 * px
-        b0 = al0 + aw1 * pz - aw2 * py
-        b1 = al1 + aw2 * px - aw0 * pz
-        b2 = al2 + aw0 * py - aw1 * px
-        w0 = R[i, 0] * pw0 + R[i, 3] * pw1 + R[i, 6] * pw2
-        w1 = R[i, 1] * pw0 + R[i, 4] * pw1 + R[i, 7] * pw2
-        w2 = R[i, 2] * pw0 + R[i, 5] * pw1 + R[i, 8] * pw2
-        v0 = R[i, 0] * u0 + R[i, 3] * u1 + R[i, 6] * u2
-        v1 = R[i, 1] * u0 + R[i, 4] * u1 + R[i, 7] * u2
-        v2 = R[i, 2] * u0 + R[i, 5] * u1 + R[i, 8] * u2
-        dw0 = R[i, 0] * aw0 + R[i, 3] * aw1 + R[i, 6] * aw2
-        dw1 = R[i, 1] * aw0 + R[i, 4] * aw1 + R[i, 7] * aw2
-        dw2 = R[i, 2] * aw0 + R[i, 5] * aw1 + R[i, 8] * aw2
-        dv0 = R[i, 0] * b0 + R[i, 3] * b1 + R[i, 6] * b2
-        dv1 = R[i, 1] * b0 + R[i, 4] * b1 + R[i, 7] * b2
-        dv2 = R[i, 2] * b0 + R[i, 5] * b1 + R[i, 8] * b2
-        wq = qd[i] if velocity else 0.0
+        w0, w1, w2, v0, v1, v2 = _motion_to_child(R, P, i, pw0, pw1, pw2, pv0, pv1, pv2)
+        dw0, dw1, dw2, dv0, dv1, dv2 = _motion_to_child(R, P, i, aw0, aw1, aw2, al0, al1, al2)
+        wq = qd[i]
         # velocity: v_i = X v_p + S qd; acceleration: a_i = X a_p + S qdd + v_i x S qd
         w0 += ax * wq
         w1 += ay * wq
@@ -155,17 +150,8 @@ def _unit_column(p, n, R, P, k, col, A, F):
         if i == k:
             dw0, dw1, dw2, dv0, dv1, dv2 = ax, ay, az, 0.0, 0.0, 0.0
         else:
-            px, py, pz = P[i, 0], P[i, 1], P[i, 2]
-            aw0, aw1, aw2 = A[i - 1, 0], A[i - 1, 1], A[i - 1, 2]
-            b0 = A[i - 1, 3] + aw1 * pz - aw2 * py
-            b1 = A[i - 1, 4] + aw2 * px - aw0 * pz
-            b2 = A[i - 1, 5] + aw0 * py - aw1 * px
-            dw0 = R[i, 0] * aw0 + R[i, 3] * aw1 + R[i, 6] * aw2
-            dw1 = R[i, 1] * aw0 + R[i, 4] * aw1 + R[i, 7] * aw2
-            dw2 = R[i, 2] * aw0 + R[i, 5] * aw1 + R[i, 8] * aw2
-            dv0 = R[i, 0] * b0 + R[i, 3] * b1 + R[i, 6] * b2
-            dv1 = R[i, 1] * b0 + R[i, 4] * b1 + R[i, 7] * b2
-            dv2 = R[i, 2] * b0 + R[i, 5] * b1 + R[i, 8] * b2
+            dw0, dw1, dw2, dv0, dv1, dv2 = _motion_to_child(R, P, i, A[i - 1, 0], A[i - 1, 1], A[i - 1, 2],
+                                                            A[i - 1, 3], A[i - 1, 4], A[i - 1, 5])
         A[i, 0], A[i, 1], A[i, 2], A[i, 3], A[i, 4], A[i, 5] = dw0, dw1, dw2, dv0, dv1, dv2
         F[i, 0], F[i, 1], F[i, 2], F[i, 3], F[i, 4], F[i, 5] = _inertia_times(p, o, dw0, dw1, dw2, dv0, dv1, dv2)
     _backward(p, n, R, P, col, F)
@@ -199,7 +185,7 @@ def chain_dynamics(q, qd, p, M, h):
     e = np.zeros(n)
     col = np.empty(n)
     _transforms(q, p, n, R, P)
-    _rnea(p, n, R, P, qd, e, True, True, h, V, A, F)
+    _rnea(p, n, R, P, qd, e, h, V, A, F)
     for k in range(n):
         _unit_column(p, n, R, P, k, col, A, F)
         for i in range(n):
