@@ -61,7 +61,8 @@ def _sibling(name):
     return mod
 
 
-numpy_loop = _sibling("bench_paper_run").numpy_loop
+_paper_run = _sibling("bench_paper_run")
+numpy_loop = _paper_run.numpy_loop
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -161,43 +162,26 @@ class _WallCap(Exception):
 def closed_loop_rhs(sc, spec, arm, counts):
     """``f(t, x)`` of the closed loop on the true ``arm``, x = (q, qd, z): the RHS handed to solve_ivp.
 
-    Written as in ``numpy_loop`` (package's Python-level model, friction, disturbance and switching
-    methods). ``counts`` gets the number of evaluations, those on the discontinuous ``sign`` branch of
-    the switching function (``||S|| > eps``) and the sign flips of ``qd`` between consecutive evaluations
-    (where the Coulomb friction term jumps).
+    The closed loop is ``bench_paper_run.closed_loop``, the one ``numpy_loop`` integrates. ``counts``
+    gets the number of evaluations, those on the discontinuous ``sign`` branch of the switching
+    function (``||S|| > eps``) and the sign flips of ``qd`` between consecutive evaluations (where
+    the Coulomb friction term jumps).
     """
-    n = sc.plant.n_joints
-    nom = sc.nominal
-    fr = sc.plant.friction
-    dist = sc.plant.disturbance
-    ctrl = spec.controller
-    m = ctrl.manifold
-    K1, K2, A, B = (np.array(v) for v in (m.K1, m.K2, m.alpha, m.beta))
-    K, H = np.array(ctrl.K), np.array(ctrl.H)
-    sw = ctrl.switching
-    eps = float(getattr(sw, "eps", 0.0))
-    lam = np.array(spec.observer.Lambda)
+    rhs = _paper_run.closed_loop(sc, spec)
+    eps = float(getattr(spec.controller.switching, "eps", 0.0))
     counts.update(nfev=0, sign_branch=0, qd_sign_flips=0, t_max=-math.inf)
     last = {"sqd": None}
 
     def f(t, x):
-        q, qd, z = x[:n], x[n:2 * n], x[2 * n:]
-        qr, qdr, qddr = sc.reference(t)
-        M0, h0 = nom.mass_matrix(q), nom.bias(q, qd)
-        e, ed = q - qr, qd - qdr
-        S = e + K1 * np.abs(e) ** A * np.sign(e) + K2 * np.abs(ed) ** B * np.sign(ed)
-        eq = -(1 + K1 * A * np.abs(e) ** (A - 1)) * np.abs(ed) ** (2 - B) * np.sign(ed) / (K2 * B)
-        gh = z + lam * qd
-        tau = M0 @ (qddr + eq - (K * S + H * sw(S))) + h0 - gh
-        dz = -lam * np.linalg.solve(M0, tau + gh - h0)
-        qdd = np.linalg.solve(arm.mass_matrix(q), tau + dist(t, n) - arm.bias(q, qd) - fr(q, qd))
+        dx, S = rhs(t, x, arm)
+        qd = x[sc.plant.n_joints:2 * sc.plant.n_joints]
         counts["nfev"] += 1
         counts["t_max"] = max(counts["t_max"], t)
         counts["sign_branch"] += bool(np.sqrt(S @ S) > eps)
         sqd = np.sign(qd)
         counts["qd_sign_flips"] += last["sqd"] is not None and bool(np.any(sqd != last["sqd"]))
         last["sqd"] = sqd
-        return np.concatenate([qd, qdd, dz])
+        return dx
 
     return f
 

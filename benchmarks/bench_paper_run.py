@@ -25,11 +25,12 @@ from slidingmode.scenario import load_scenario
 from slidingmode.simulation import simulate
 
 
-def numpy_loop(sc, spec, horizon):
-    """The benchmark as a plain NumPy loop (no compilation), for the baseline ratio."""
-    n = 2
+def closed_loop(sc, spec):
+    """``f(t, x, arm) -> (dx, S)``: the RNFTSMC + NDOB closed loop on the true ``arm`` written
+    with NumPy and the package's Python-level models (what a user would write first);
+    x = (q, qd, z). Shared by the NumPy loop here and the scipy run of ``bench_compare.py``."""
+    n = sc.plant.n_joints
     nom = sc.nominal
-    models = sc.plant.models()
     fr = sc.plant.friction
     dist = sc.plant.disturbance
     ctrl = spec.controller
@@ -38,8 +39,6 @@ def numpy_loop(sc, spec, horizon):
     K, H = np.array(ctrl.K), np.array(ctrl.H)
     sw = ctrl.switching
     lam = np.array(spec.observer.Lambda)
-    dt = sc.options.dt
-    t_event = sc.plant.events[0].time
 
     def f(t, x, arm):
         q, qd, z = x[:n], x[n:2 * n], x[2 * n:]
@@ -52,7 +51,21 @@ def numpy_loop(sc, spec, horizon):
         tau = M0 @ (qddr + eq - (K * S + H * sw(S))) + h0 - gh
         dz = -lam * np.linalg.solve(M0, tau + gh - h0)
         qdd = np.linalg.solve(arm.mass_matrix(q), tau + dist(t, n) - arm.bias(q, qd) - fr(q, qd))
-        return np.concatenate([qd, qdd, dz])
+        return np.concatenate([qd, qdd, dz]), S
+
+    return f
+
+
+def numpy_loop(sc, spec, horizon):
+    """The benchmark as a plain NumPy loop (no compilation), for the baseline ratio."""
+    n = sc.plant.n_joints
+    models = sc.plant.models()
+    dt = sc.options.dt
+    t_event = sc.plant.events[0].time
+    rhs = closed_loop(sc, spec)
+
+    def f(t, x, arm):
+        return rhs(t, x, arm)[0]
 
     x = np.concatenate([sc.q0, sc.qd0, np.zeros(n)])
     steps = round(horizon / dt)
