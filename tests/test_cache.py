@@ -27,6 +27,13 @@ def _probe(src: Path, cache: Path) -> dict:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
+def _edit(path: Path, old: str, new: str) -> None:
+    text = path.read_text()
+    edited = text.replace(old, new)
+    assert edited != text, f"{old!r} not found in {path.name}"
+    path.write_text(edited)
+
+
 def test_cache_hits_in_new_process_and_edits_recompile(tmp_path):
     src = tmp_path / "src"
     shutil.copytree(SRC / "slidingmode", src / "slidingmode", ignore=shutil.ignore_patterns("__pycache__"))
@@ -37,21 +44,14 @@ def test_cache_hits_in_new_process_and_edits_recompile(tmp_path):
     assert second["cache_hit"] and not second["compiled"]
     assert second["q"] == first["q"]
     # edit a component in another file than the loop: double the viscous friction
-    f = src / "slidingmode" / "plants" / "friction.py"
-    text = f.read_text()
-    edited = text.replace("F[i] = p[i] * v + p[n + i] * s", "F[i] = 2.0 * p[i] * v + p[n + i] * s")
-    assert edited != text
-    f.write_text(edited)
+    _edit(src / "slidingmode" / "plants" / "friction.py", "F[i] = p[i] * v + p[n + i] * s",
+          "F[i] = 2.0 * p[i] * v + p[n + i] * s")
     third = _probe(src, cache)
     assert third["compiled"] and not third["cache_hit"]
     assert third["q"] != first["q"]
     # edit a kernel that a component only reaches through another file (nftsmc -> linalg):
     # numba's own per-function cache would keep serving the old inlined code here
-    g = src / "slidingmode" / "linalg.py"
-    text = g.read_text()
-    edited = text.replace("tau[i] += h0[i] - gh[i]", "tau[i] += 1.5 * h0[i] - gh[i]")
-    assert edited != text
-    g.write_text(edited)
+    _edit(src / "slidingmode" / "linalg.py", "tau[i] += h0[i] - gh[i]", "tau[i] += 1.5 * h0[i] - gh[i]")
     fourth = _probe(src, cache)
     assert fourth["compiled"] and not fourth["cache_hit"]
     assert fourth["q"] != third["q"]

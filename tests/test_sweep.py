@@ -5,22 +5,17 @@ import signal
 import subprocess
 import sys
 import time
-import tomllib
 
 import pandas as pd
 import pytest
 
-from slidingmode.scenario import ScenarioError, dump_toml, load_scenario, scenario_from_dict
+from slidingmode.scenario import ScenarioError, load_scenario, scenario_from_dict
 from slidingmode.studies.sweep import run_sweep
+from tests.conftest import short_sun2022_dict
 
 
 def _short_dict():
-    d = tomllib.loads(dump_toml(load_scenario("sun2022")))
-    d["simulation"]["horizon"] = 2.0
-    d["plant"]["events"][0]["time"] = 1.0
-    d["controllers"] = [c for c in d["controllers"] if c["id"] in ("rnftsmc", "nftsmc")]
-    d["figures"]["controllers"] = ["rnftsmc"]
-    d["metrics"]["after"] = 1.0
+    d = short_sun2022_dict(2.0, ("rnftsmc", "nftsmc"))
     d["sweep"]["load_time"] = {"uniform": [0.5, 1.5]}
     return d
 

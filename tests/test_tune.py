@@ -1,25 +1,20 @@
 """Gain tuning with Optuna: a study continues where it stopped, is seeded, and its best gains
 load back as a controller."""
 
-import tomllib
-
 import pytest
+
+from tests.conftest import short_sun2022_dict
 
 pytest.importorskip("optuna")
 
-from slidingmode.scenario import dump_toml, load_scenario, scenario_from_dict  # noqa: E402
+from slidingmode.scenario import scenario_from_dict  # noqa: E402
 from slidingmode.simulation import simulate  # noqa: E402
 from slidingmode.studies.tune import SPACES, merge_controllers, objective_value, run_tune, tuning_weights  # noqa: E402
 
 
 @pytest.fixture(scope="module")
 def short():
-    d = tomllib.loads(dump_toml(load_scenario("sun2022")))
-    d["simulation"]["horizon"] = 1.0
-    d["plant"]["events"][0]["time"] = 0.5
-    d["controllers"] = [c for c in d["controllers"] if c["id"] in ("rnftsmc", "ctc_pd")]
-    d["figures"]["controllers"] = ["rnftsmc"]
-    d["metrics"]["after"] = 0.5
+    d = short_sun2022_dict(1.0, ("rnftsmc", "ctc_pd"))
     d["tuning"] = {"itae": 1.0, "chattering": 1e-4, "torque": 1e-4}
     return scenario_from_dict(d, "short")
 

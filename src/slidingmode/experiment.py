@@ -24,7 +24,7 @@ from slidingmode.simulation import Job, SimulationResult, simulate_many
 @dataclass
 class ScenarioRun:
     """The results of a scenario's controllers, and the extra runs the paper's bounds need
-    (``theory``, see :func:`slidingmode.theory.theory_runs`; empty if not made)."""
+    (``theory``, see :func:`slidingmode.theory.theory_jobs`; empty if not made)."""
 
     scenario: Scenario
     results: dict[str, SimulationResult]

@@ -144,8 +144,3 @@ def theory_jobs(sc, base_id: str = "rnftsmc") -> dict:
                        sc.q0, sc.qd0, sc.horizon, none, sc.options),
         "no_observer": Job(sc.plant, sc.nominal, base, sc.reference, sc.q0, sc.qd0, sc.horizon, none, sc.options),
     }
-
-
-def theory_runs(sc, base_id: str = "rnftsmc") -> dict:
-    """:func:`theory_jobs`, run in this process."""
-    return {k: job.run() for k, job in theory_jobs(sc, base_id).items()}
