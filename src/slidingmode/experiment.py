@@ -65,13 +65,13 @@ def mujoco_comparison(sc: Scenario, cid: str = "rnftsmc", control_period: float 
     """``cid`` with the true plant on MuJoCo and, for a like-for-like reference, on our loop, both
     with the control sampled at ``control_period`` (MuJoCo cannot run control at its inner
     stages). Keys: ``analytic_sampled``, ``mujoco``."""
-    from slidingmode.simulation import SimOptions, simulate
+    from dataclasses import replace
+
+    from slidingmode.simulation import simulate
     from slidingmode.simulation.mujoco_sim import simulate_mujoco
 
     spec = sc.controller(cid)
-    o = sc.options
-    opts = SimOptions(dt=o.dt, method=o.method, control_period=control_period, log_interval=o.log_interval,
-                      max_abs=o.max_abs)
+    opts = replace(sc.options, control_period=control_period)
     kw = dict(q0=sc.q0, qd0=sc.qd0, horizon=sc.horizon, observer=spec.observer, options=opts)
     return {"analytic_sampled": simulate(sc.plant, sc.nominal, spec.controller, sc.reference, **kw),
             "mujoco": simulate_mujoco(sc.plant, sc.nominal, spec.controller, sc.reference, **kw)}

@@ -18,17 +18,17 @@ from __future__ import annotations
 
 import inspect
 import time
+from dataclasses import replace
 
 import numpy as np
 from numba import njit
 
-from slidingmode._validate import ParameterError, joint_vector, positive
-from slidingmode.observers import NoObserver
+from slidingmode._validate import ParameterError
 from slidingmode.plants.arm2 import TwoLinkArm
 from slidingmode.plants.disturbance import sinusoid_sum
 from slidingmode.plants.friction import viscous_coulomb
 from slidingmode.plants.mujoco_plant import _mujoco, arm2_mjcf
-from slidingmode.simulation.simulate import SimOptions, SimulationDivergedError, SimulationResult
+from slidingmode.simulation.simulate import SimOptions, SimulationDivergedError, SimulationResult, check_run
 
 
 @njit
@@ -53,22 +53,16 @@ def simulate_mujoco(plant, nominal, controller, reference, *, q0, qd0, horizon: 
     mujoco = _mujoco()
     options = options or SimOptions(control_period=1e-3)
     if options.control_period is None:
-        options = SimOptions(dt=options.dt, method=options.method, control_period=max(options.dt, 1e-3),
-                             log_interval=options.log_interval, max_abs=options.max_abs)
+        options = replace(options, control_period=max(options.dt, 1e-3))
     if options.measures() or options.delay or options.torque_limit is not None:
         raise ParameterError("simulate_mujoco does not model delay, sensor noise, quantization, velocity "
                              "filtering or torque limits yet; use simulate for those")
+    observer, q0, qd0, horizon, nsteps, log_every, ctrl_every = check_run(
+        plant, nominal, controller, reference, observer, q0, qd0, horizon, options)
     if not isinstance(plant.model, TwoLinkArm):
         raise ParameterError(f"simulate_mujoco supports the TwoLinkArm plant, got {type(plant.model).__name__}")
     n = plant.n_joints
-    observer = observer or NoObserver(n)
-    q0 = np.array(joint_vector("q0", q0, n))
-    qd0 = np.array(joint_vector("qd0", qd0, n))
-    horizon = positive("horizon", horizon)
     dt = options.dt
-    nsteps = options.steps_per("horizon", horizon)
-    ctrl_every = options.steps_per("control_period", options.control_period)
-    log_every = options.steps_per("log_interval", options.log_interval)
     models = plant.models()
     event_steps = list(plant.event_steps(dt))
 

@@ -172,6 +172,29 @@ def loop_spec(plant, nominal, controller, reference, observer) -> tuple[dict, tu
     return kernels, (n, observer.n_state, controller.n_state, max(controller.work_size, 1) * n)
 
 
+def check_run(plant, nominal, controller, reference, observer, q0, qd0, horizon, options: SimOptions):
+    """Validate one run's arguments before any work: returns ``(observer, q0, qd0, horizon,
+    nsteps, log_every, ctrl_every)`` (``ctrl_every = 0``: continuous-time control)."""
+    n = plant.n_joints
+    observer = observer or NoObserver(n)
+    if not isinstance(plant, TruePlant):
+        raise ParameterError(f"plant must be a TruePlant, got {type(plant).__name__}")
+    if nominal.n_joints != n:
+        raise ParameterError(f"nominal model has {nominal.n_joints} joints, the plant has {n}")
+    if controller.n_joints != n:
+        raise ParameterError(f"controller has {controller.n_joints} joints, the plant has {n}")
+    reference.check_joints(n)
+    if observer.n_state not in (0, n):
+        raise ParameterError(f"observer has {observer.n_state} joints, the plant has {n}")
+    q0 = np.array(joint_vector("q0", q0, n))
+    qd0 = np.array(joint_vector("qd0", qd0, n))
+    horizon = positive("horizon", horizon)
+    nsteps = options.steps_per("horizon", horizon)
+    log_every = options.steps_per("log_interval", options.log_interval)
+    ctrl_every = 0 if options.control_period is None else options.steps_per("control_period", options.control_period)
+    return observer, q0, qd0, horizon, nsteps, log_every, ctrl_every
+
+
 def simulate(
     plant: TruePlant,
     nominal,
@@ -192,24 +215,9 @@ def simulate(
     becomes non-finite or exceeds ``options.max_abs``.
     """
     options = options or SimOptions()
+    observer, q0, qd0, horizon, nsteps, log_every, ctrl_every = check_run(
+        plant, nominal, controller, reference, observer, q0, qd0, horizon, options)
     n = plant.n_joints
-    observer = observer or NoObserver(n)
-    if not isinstance(plant, TruePlant):
-        raise ParameterError(f"plant must be a TruePlant, got {type(plant).__name__}")
-    if nominal.n_joints != n:
-        raise ParameterError(f"nominal model has {nominal.n_joints} joints, the plant has {n}")
-    if controller.n_joints != n:
-        raise ParameterError(f"controller has {controller.n_joints} joints, the plant has {n}")
-    reference.check_joints(n)
-    if observer.n_state not in (0, n):
-        raise ParameterError(f"observer has {observer.n_state} joints, the plant has {n}")
-    q0 = np.array(joint_vector("q0", q0, n))
-    qd0 = np.array(joint_vector("qd0", qd0, n))
-    horizon = positive("horizon", horizon)
-    nsteps = options.steps_per("horizon", horizon)
-    log_every = options.steps_per("log_interval", options.log_interval)
-    ctrl_every = 0 if options.control_period is None else options.steps_per("control_period", options.control_period)
-
     models = plant.models()
     P_true = np.ascontiguousarray(np.stack([m.pack() for m in models]))
     event_steps = plant.event_steps(options.dt)
