@@ -135,28 +135,27 @@ def _reduce(r, settings) -> dict:
     return {"metrics": m, "envelope": env}
 
 
+def _put(row: dict, name: str, v) -> None:
+    """A scalar as column ``name``, a per-joint value as ``name_1``, ``name_2``, ..."""
+    if np.ndim(v):
+        for j, x in enumerate(v):
+            row[f"{name}_{j + 1}"] = float(x)
+    else:
+        row[name] = float(v)
+
+
 def _rows(sc, seed: int, i: int, values: dict, outs: list) -> list[dict]:
     rows = []
     for spec, out in zip(sc.controllers, outs, strict=True):
         row = {"sample": i, "seed": seed, "controller": spec.id}
-        if isinstance(out, Exception):
-            row["diverged"] = True
-            row["error"] = str(out)
-        else:
-            row["diverged"] = False
-            row["error"] = ""
+        diverged = isinstance(out, Exception)
+        row["diverged"] = diverged
+        row["error"] = str(out) if diverged else ""
+        if not diverged:
             for k, v in out["metrics"].items():
-                if np.ndim(v):
-                    for j, x in enumerate(v):
-                        row[f"{k}_{j + 1}"] = float(x)
-                else:
-                    row[k] = float(v)
+                _put(row, k, v)
         for k, v in values.items():
-            if np.ndim(v):
-                for j, x in enumerate(v):
-                    row[f"sampled_{k}_{j + 1}"] = float(x)
-            else:
-                row[f"sampled_{k}"] = float(v)
+            _put(row, f"sampled_{k}", v)
         rows.append(row)
     return rows
 
