@@ -44,3 +44,39 @@ def short_sun2022_dict(horizon: float, controllers: tuple[str, ...]) -> dict:
     d["figures"]["controllers"] = [controllers[0]]
     d["metrics"]["after"] = horizon / 2
     return d
+
+
+@pytest.fixture(scope="session")
+def dask_scheduler(tmp_path_factory):
+    """A real ``dask scheduler`` and two ``dask worker`` processes on loopback; yields the address."""
+    import subprocess
+    import sys
+    import time
+
+    distributed = pytest.importorskip("distributed")
+    d = tmp_path_factory.mktemp("dask")
+    sfile = d / "scheduler.json"
+    cli = [sys.executable, "-m", "dask"]
+    procs = [subprocess.Popen([*cli, "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
+                               "--scheduler-file", str(sfile)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
+    try:
+        deadline = time.time() + 60
+        while not sfile.exists() and time.time() < deadline:
+            time.sleep(0.1)
+        assert sfile.exists(), "dask scheduler did not start"
+        for k in range(2):
+            procs.append(subprocess.Popen([*cli, "worker", "--scheduler-file", str(sfile), "--nthreads", "1",
+                                           "--nworkers", "1", "--no-dashboard", "--name", f"w{k}"],
+                                          stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        with distributed.Client(scheduler_file=str(sfile), timeout="30s") as client:
+            client.wait_for_workers(2, timeout=60)
+            address = client.scheduler.address
+        yield address
+    finally:
+        for p in reversed(procs):
+            p.terminate()
+        for p in procs:
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                p.kill()

@@ -9,7 +9,9 @@ import time
 import pandas as pd
 import pytest
 
+from slidingmode._validate import ParameterError
 from slidingmode.scenario import ScenarioError, load_scenario, scenario_from_dict
+from slidingmode.studies.cluster import TaskPool
 from slidingmode.studies.sweep import run_sweep
 from tests.conftest import short_sun2022_dict
 
@@ -45,6 +47,29 @@ def test_sweep_is_deterministic_across_workers_and_a_prefix_of_longer_runs(short
     # sample i depends only on (seed, i): 2 samples are the first 2 of 4, whatever the chunking
     c = run_sweep(sc, 2, 7, tmp_path / "c", workers=1, chunk=1, figures=False)
     pd.testing.assert_frame_equal(pd.read_parquet(c["runs"]), runs[runs["sample"] < 2].reset_index(drop=True))
+
+
+def test_sweep_on_a_real_dask_cluster_equals_the_serial_run(short, tmp_path, dask_scheduler):
+    """A ``dask scheduler`` and two ``dask worker`` processes on loopback (fixture), reached by
+    address as a remote cluster would be: the files equal those of the in-process run."""
+    from distributed import Client
+
+    sc = load_scenario(short)
+    a = run_sweep(sc, 4, 3, tmp_path / "serial", workers=1, chunk=2, figures=False)
+    b = run_sweep(sc, 4, 3, tmp_path / "remote", chunk=2, figures=False, scheduler=dask_scheduler)
+    for key in ("runs", "summary", "envelopes"):
+        assert a[key].read_bytes() == b[key].read_bytes(), key
+    with Client(dask_scheduler) as client:  # the work was done by both remote workers
+        executed = client.run(lambda dask_worker: dask_worker.state.executed_count)
+    assert len(executed) == 2 and sum(executed.values()) >= 4
+
+
+def test_pool_arguments_are_checked_and_an_unreachable_scheduler_is_a_clear_error():
+    with pytest.raises(ParameterError, match="workers must be an integer >= 1, got 0"):
+        TaskPool(workers=0)
+    with pytest.raises(ParameterError, match="cannot reach a Dask scheduler at 'tcp://127.0.0.1:9'"):
+        with TaskPool(scheduler="tcp://127.0.0.1:9", timeout=1):
+            pass
 
 
 def test_sweep_table_is_validated():

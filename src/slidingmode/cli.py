@@ -62,7 +62,9 @@ def main(argv: list[str] | None = None) -> int:
     wp.add_argument("scenario", help="built-in name or TOML file")
     wp.add_argument("--samples", type=int, required=True)
     wp.add_argument("--seed", type=int, default=0)
-    wp.add_argument("--workers", type=int, default=None, help="processes (default: one per core; 1: in-process)")
+    wp.add_argument("--workers", type=int, default=None,
+                    help="Dask workers of a local cluster (default: one per core; 1: in this process, no Dask)")
+    wp.add_argument("--scheduler", metavar="ADDRESS", help="use an existing Dask cluster, e.g. tcp://10.0.0.5:8786")
     wp.add_argument("--chunk", type=int, default=8, help="samples per saved chunk (the unit of resumption)")
     wp.add_argument("--out", required=True)
     wp.add_argument("--no-figures", action="store_true")
@@ -87,15 +89,8 @@ def main(argv: list[str] | None = None) -> int:
             from slidingmode.studies.sweep import run_sweep
 
             t0 = time.perf_counter()
-
-            def progress(done, total):
-                if sys.stderr.isatty():
-                    print(f"\r{done}/{total} samples", end="", file=sys.stderr, flush=True)
-
             paths = run_sweep(_load(args.scenario, args.controllers), args.samples, args.seed, args.out, args.workers,
-                              args.chunk, not args.no_figures, progress)
-            if sys.stderr.isatty():
-                print(file=sys.stderr)
+                              args.chunk, not args.no_figures, scheduler=args.scheduler)
             print(f"wrote {len(paths)} files to {args.out} in {time.perf_counter() - t0:.1f} s")
             return 0
         if args.cmd == "tune":

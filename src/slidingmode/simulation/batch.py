@@ -86,11 +86,8 @@ def _compile_one(i: int) -> bool:
     return True
 
 
-def _warm(jobs: Sequence[Job], workers: int) -> None:
-    """Compile (or load) each distinct loop once, here, before the workers fork. Loops missing
-    from the disk cache are first compiled in parallel, one per worker process (each writes its
-    loop to the cache); this process then loads them all from the cache."""
-    global _WARM
+def _distinct_loops(jobs: Sequence[Job]) -> tuple[list[Job], list[str]]:
+    """One one-step job per distinct compiled loop among ``jobs``, and the loops' cache keys."""
     seen, seen_keys, todo = set(), [], []
     for job in jobs:
         observer = job.observer or NoObserver(job.plant.n_joints)
@@ -99,16 +96,36 @@ def _warm(jobs: Sequence[Job], workers: int) -> None:
             seen.add(key)
             seen_keys.append(key)
             todo.append(_one_step(job))
-    missing = [job for job, key in zip(todo, seen_keys, strict=True) if not is_cached(key)]
-    if len(missing) > 1 and workers > 1:
-        _WARM = missing
-        try:
+    return todo, seen_keys
+
+
+def compile_missing(jobs: Sequence[Job], workers: int | None = None) -> int:
+    """Compile every loop ``jobs`` need that the disk cache lacks, in parallel (one loop per
+    forked process, each writing its loop to the cache); returns how many were compiled. Other
+    processes (pool or Dask workers on this machine) then load the loops instead of compiling."""
+    global _WARM
+    todo, keys = _distinct_loops(jobs)
+    missing = [job for job, key in zip(todo, keys, strict=True) if not is_cached(key)]
+    workers = default_workers() if workers is None else workers
+    _WARM = missing
+    try:
+        if len(missing) > 1 and workers > 1:
             ctx = multiprocessing.get_context("fork")
             with ProcessPoolExecutor(max_workers=min(workers, len(missing)), mp_context=ctx) as pool:
                 list(pool.map(_compile_one, range(len(missing))))
-        finally:
-            _WARM = []
-    for job in todo:
+        else:
+            for i in range(len(missing)):
+                _compile_one(i)
+    finally:
+        _WARM = []
+    return len(missing)
+
+
+def _warm(jobs: Sequence[Job], workers: int) -> None:
+    """Compile (or load) each distinct loop once, here, before the workers fork: missing loops
+    are compiled in parallel first (:func:`compile_missing`), then this process loads them all."""
+    compile_missing(jobs, workers)
+    for job in _distinct_loops(jobs)[0]:
         try:
             job.run()
         except SimulationDivergedError:

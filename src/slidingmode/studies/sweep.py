@@ -18,7 +18,10 @@ Outputs (all written atomically): ``runs.parquet`` (one row per sample and contr
 metric per joint, the sampled values, the seed and sample index), ``summary.csv`` (per controller
 and metric: mean, sd, quantiles, a 95 % confidence interval of the mean), figures (distributions
 of IAE, ITAE and the chattering index; the |e| envelope over time) and ``envelopes.npz``.
-Work is done in chunks of samples, each saved under ``DIR/chunks/`` as it finishes; a sweep killed
+Samples run as tasks of a :class:`~slidingmode.studies.cluster.TaskPool`: a local Dask cluster
+(one worker per core) by default, this process with ``workers=1``, or an existing cluster with
+``scheduler``; each task's outcome depends only on its sample, so the files are bit-identical
+whichever ran them. Samples are saved in chunks under ``DIR/chunks/`` as each chunk completes; a sweep killed
 at any moment and started again with the same arguments computes only the missing chunks, and its
 final files equal those of an uninterrupted run.
 """
@@ -29,7 +32,6 @@ import hashlib
 import json
 import math
 from dataclasses import dataclass, replace
-from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -37,7 +39,9 @@ import numpy as np
 from slidingmode import metrics as mt
 from slidingmode._validate import ParameterError
 from slidingmode.io import atomic_path, write_text
-from slidingmode.simulation import Job, simulate_many
+from slidingmode.simulation import Job, SimulationDivergedError, compile_missing
+from slidingmode.studies.cluster import TaskPool
+from slidingmode.studies.progress import progress_bar
 
 KNOBS = ("plant_scale", "q0", "qd0", "disturbance_scale", "load_value", "load_time")
 ENVELOPE_DT = 0.01  # s: grid of the stored |e| envelopes
@@ -93,11 +97,14 @@ def draw_sample(sc, seed: int, i: int) -> dict:
         if name in sc.sweep:
             d = sc.sweep[name]
             values[name] = d.draw(rng, n) if name in ("q0", "qd0") else float(d.draw(rng))
+    if np.any(np.asarray(sc.options.q_noise) > 0):
+        values["noise_seed"] = int(np.random.SeedSequence(seed, spawn_key=(i, 1)).generate_state(1)[0])
     return values
 
 
 def perturbed_jobs(sc, values: dict) -> list[Job]:
-    """One job per controller of ``sc`` with the sampled ``values`` applied."""
+    """One job per controller of ``sc`` with the sampled ``values`` applied (``noise_seed``, drawn
+    when the scenario measures q with noise, seeds that sample's measurement noise)."""
     plant = sc.plant
     if "plant_scale" in values:
         if values["plant_scale"] <= 0:
@@ -123,7 +130,8 @@ def perturbed_jobs(sc, values: dict) -> list[Job]:
         plant = replace(plant, events=(replace(ev, time=time, set=changes), *plant.events[1:]))
     q0 = tuple(np.add(sc.q0, values.get("q0", 0.0)))
     qd0 = tuple(np.add(sc.qd0, values.get("qd0", 0.0)))
-    return [Job(plant, sc.nominal, s.controller, sc.reference, q0, qd0, sc.horizon, s.observer, sc.options)
+    options = sc.options if "noise_seed" not in values else replace(sc.options, seed=int(values["noise_seed"]))
+    return [Job(plant, sc.nominal, s.controller, sc.reference, q0, qd0, sc.horizon, s.observer, options)
             for s in sc.controllers]
 
 
@@ -144,10 +152,10 @@ def _put(row: dict, name: str, v) -> None:
         row[name] = float(v)
 
 
-def _rows(sc, seed: int, i: int, values: dict, outs: list) -> list[dict]:
+def _rows(ids: list[str], seed: int, i: int, values: dict, outs: list) -> list[dict]:
     rows = []
-    for spec, out in zip(sc.controllers, outs, strict=True):
-        row = {"sample": i, "seed": seed, "controller": spec.id}
+    for cid, out in zip(ids, outs, strict=True):
+        row = {"sample": i, "seed": seed, "controller": cid}
         diverged = isinstance(out, Exception)
         row["diverged"] = diverged
         row["error"] = str(out) if diverged else ""
@@ -167,9 +175,26 @@ def _fingerprint(sc, seed: int, chunk: int) -> str:
     return hashlib.sha256(repr((dump_toml(sc), seed, chunk, package_digest())).encode()).hexdigest()[:16]
 
 
+def sample_task(jobs: list[Job], ids: list[str], seed: int, i: int, values: dict, settings: tuple):
+    """Run sample ``i`` (every controller, here, in order): its table rows and |e| envelopes.
+    A module-level function, so any :class:`~slidingmode.studies.cluster.TaskPool` can run it."""
+    outs = []
+    for job in jobs:
+        try:
+            outs.append(_reduce(job.run(), settings))
+        except SimulationDivergedError as exc:
+            outs.append(exc)
+    envs = {f"{cid}/{i}": o["envelope"] for cid, o in zip(ids, outs, strict=True) if not isinstance(o, Exception)}
+    return _rows(ids, seed, i, values, outs), envs
+
+
 def run_sweep(sc, samples: int, seed: int, out: str | Path, workers: int | None = None, chunk: int = 8,
-              figures: bool = True, progress=None) -> dict[str, Path]:
-    """Run (or resume) the sweep; returns the paths written."""
+              figures: bool = True, progress: bool | None = None, scheduler: str | None = None) -> dict[str, Path]:
+    """Run (or resume) the sweep; returns the paths written.
+
+    ``workers``/``scheduler`` choose the :class:`~slidingmode.studies.cluster.TaskPool` (default:
+    a local Dask cluster, one worker per core; ``workers=1``: this process). ``progress``: a
+    progress bar on stderr (``None``: only on a terminal)."""
     import pandas as pd
 
     if not sc.sweep:
@@ -179,39 +204,49 @@ def run_sweep(sc, samples: int, seed: int, out: str | Path, workers: int | None 
             raise ParameterError(f"{name} must be an integer >= 1, got {v!r}")
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ParameterError(f"seed must be an integer >= 0, got {seed!r}")
+    pool = TaskPool(workers, scheduler)
     out = Path(out)
     cdir = out / "chunks"
     cdir.mkdir(parents=True, exist_ok=True)
     fp = _fingerprint(sc, seed, chunk)
-    reduce = partial(_reduce, settings=(sc.metrics.after, sc.metrics.convergence_tol, sc.metrics.reaching_tol))
+    settings = (sc.metrics.after, sc.metrics.convergence_tol, sc.metrics.reaching_tol)
+    ids = [s.id for s in sc.controllers]
     nchunks = math.ceil(samples / chunk)
+    chunk_path = [cdir / f"chunk_{fp}_{c:05d}" for c in range(nchunks)]
+    todo = {}  # chunk -> its sample indices
     for c in range(nchunks):
-        base = cdir / f"chunk_{fp}_{c:05d}"
-        pq, npz = base.with_suffix(".parquet"), base.with_suffix(".npz")
+        pq, npz = chunk_path[c].with_suffix(".parquet"), chunk_path[c].with_suffix(".npz")
         lo, hi = c * chunk, min((c + 1) * chunk, samples)
-        if pq.exists() and npz.exists():
-            part = pd.read_parquet(pq)
-            if part["sample"].nunique() == hi - lo:  # a complete chunk of this size
-                continue
-        draws = [draw_sample(sc, seed, i) for i in range(lo, hi)]
-        jobs = [job for v in draws for job in perturbed_jobs(sc, v)]
-        outs = simulate_many(jobs, workers=workers, reduce=reduce, errors="return")
-        k = len(sc.controllers)
-        rows, envs = [], {}
-        for s, i in enumerate(range(lo, hi)):
-            chunk_outs = outs[s * k:(s + 1) * k]
-            rows += _rows(sc, seed, i, draws[s], chunk_outs)
-            for spec, o in zip(sc.controllers, chunk_outs, strict=True):
-                if not isinstance(o, Exception):
-                    envs[f"{spec.id}/{i}"] = o["envelope"]
-        with atomic_path(npz) as tmp:
-            with open(tmp, "wb") as f:
-                np.savez(f, **envs)
-        with atomic_path(pq) as tmp:
-            pd.DataFrame(rows).to_parquet(tmp, index=False)
-        if progress:
-            progress(hi, samples)
-    parts = [pd.read_parquet(cdir / f"chunk_{fp}_{c:05d}.parquet") for c in range(nchunks)]
+        if not (pq.exists() and npz.exists() and pd.read_parquet(pq)["sample"].nunique() == hi - lo):
+            todo[c] = list(range(lo, hi))
+    draws = {i: draw_sample(sc, seed, i) for idx in todo.values() for i in idx}
+    jobs = {i: perturbed_jobs(sc, v) for i, v in draws.items()}  # every draw is validated before any run
+    if jobs:
+        compile_missing([j for js in jobs.values() for j in js], pool.workers)
+    order = sorted(jobs)
+    pending = {c: len(idx) for c, idx in todo.items()}
+    done: dict[int, tuple] = {}
+    with pool, progress_bar(samples, f"sweep {sc.name}", progress) as advance:
+        advance(samples - len(order))
+        tasks = [(jobs[i], ids, seed, i, draws[i], settings) for i in order]
+        for k, outcome in pool.run(sample_task, tasks):
+            i = order[k]
+            done[i] = outcome
+            c = i // chunk
+            pending[c] -= 1
+            if pending[c] == 0:  # the chunk is complete: save it, and forget its outcomes
+                rows, envs = [], {}
+                for j in todo[c]:
+                    r, e = done.pop(j)
+                    rows += r
+                    envs.update(e)
+                with atomic_path(chunk_path[c].with_suffix(".npz")) as tmp:
+                    with open(tmp, "wb") as f:
+                        np.savez(f, **envs)
+                with atomic_path(chunk_path[c].with_suffix(".parquet")) as tmp:
+                    pd.DataFrame(rows).to_parquet(tmp, index=False)
+            advance(1)
+    parts = [pd.read_parquet(p.with_suffix(".parquet")) for p in chunk_path]
     runs = pd.concat(parts, ignore_index=True).sort_values(["sample", "controller"], kind="stable")
     runs = runs[runs["sample"] < samples].reset_index(drop=True)
     paths = {"runs": out / "runs.parquet", "summary": out / "summary.csv", "envelopes": out / "envelopes.npz",
@@ -221,8 +256,8 @@ def run_sweep(sc, samples: int, seed: int, out: str | Path, workers: int | None 
     summ = summary(runs)
     write_text(paths["summary"], summ.to_csv(index=False, float_format="%.6g"))
     envs = {}
-    for c in range(nchunks):
-        with np.load(cdir / f"chunk_{fp}_{c:05d}.npz") as z:
+    for p in chunk_path:
+        with np.load(p.with_suffix(".npz")) as z:
             envs.update({k: z[k] for k in z.files if int(k.split("/")[1]) < samples})
     with atomic_path(paths["envelopes"]) as tmp:
         with open(tmp, "wb") as f:
