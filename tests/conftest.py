@@ -80,3 +80,59 @@ def dask_scheduler(tmp_path_factory):
                 p.wait(timeout=20)
             except subprocess.TimeoutExpired:
                 p.kill()
+
+
+def _postgres_bindir():
+    import glob
+    import shutil
+    from pathlib import Path
+
+    found = shutil.which("initdb")
+    if found:
+        return Path(found).resolve().parent
+    dirs = sorted(glob.glob("/usr/lib/postgresql/*/bin"))
+    return Path(dirs[-1]) if dirs else None
+
+
+@pytest.fixture(scope="session")
+def postgres_url():
+    """A real PostgreSQL server on loopback in a fresh data directory; yields a SQLAlchemy URL.
+
+    Needs the server binaries (``.ci/run`` installs them and sets SLIDINGMODE_REQUIRE_POSTGRES=1,
+    which turns their absence into a failure instead of a skip). As root, the server runs as the
+    ``postgres`` user, since PostgreSQL refuses to run as root."""
+    import os
+    import shutil
+    import socket
+    import subprocess
+    import tempfile
+
+    pytest.importorskip("psycopg2")
+    bindir = _postgres_bindir()
+    if bindir is None:
+        if os.environ.get("SLIDINGMODE_REQUIRE_POSTGRES") == "1":
+            pytest.fail("PostgreSQL server binaries not found (initdb, pg_ctl)")
+        pytest.skip("PostgreSQL server binaries not found; .ci/run installs them")
+    as_user = []
+    d = tempfile.mkdtemp(prefix="slidingmode-pg-")
+    if os.geteuid() == 0:
+        shutil.chown(d, "postgres")
+        as_user = ["runuser", "-u", "postgres", "--"]
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    data = os.path.join(d, "data")
+
+    def pg(*cmd):
+        subprocess.run([*as_user, *cmd], check=True, capture_output=True, timeout=120)
+
+    try:
+        pg(str(bindir / "initdb"), "-D", data, "-U", "postgres", "--auth=trust", "--no-sync")
+        pg(str(bindir / "pg_ctl"), "-D", data, "-l", os.path.join(d, "log"), "-w", "-o",
+           f"-p {port} -k {d} -c listen_addresses=127.0.0.1 -c fsync=off", "start")
+        pg(str(bindir / "createdb"), "-h", "127.0.0.1", "-p", str(port), "-U", "postgres", "slidingmode")
+        yield f"postgresql+psycopg2://postgres@127.0.0.1:{port}/slidingmode"
+    finally:
+        subprocess.run([*as_user, str(bindir / "pg_ctl"), "-D", data, "-m", "immediate", "stop"],
+                       capture_output=True, timeout=60)
+        shutil.rmtree(d, ignore_errors=True)

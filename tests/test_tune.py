@@ -1,6 +1,16 @@
-"""Gain tuning with Optuna: a study continues where it stopped, is seeded, and its best gains
+"""Gain tuning with Optuna: a study continues where it stopped, is seeded, does not depend on the
+worker count, resumes after SIGKILL to the same files, runs on PostgreSQL, and its best gains
 load back as a controller."""
 
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+from dataclasses import replace
+
+import numpy as np
 import pytest
 
 from tests.conftest import short_sun2022_dict
@@ -12,33 +22,123 @@ from slidingmode.simulation import simulate  # noqa: E402
 from slidingmode.studies.tune import SPACES, merge_controllers, objective_value, run_tune, tuning_weights  # noqa: E402
 
 
-@pytest.fixture(scope="module")
-def short():
+def _short_dict():
     d = short_sun2022_dict(1.0, ("rnftsmc", "ctc_pd"))
     d["tuning"] = {"itae": 1.0, "chattering": 1e-4, "torque": 1e-4}
-    return scenario_from_dict(d, "short")
+    d["sweep"] = {"plant_scale": {"uniform": [1.0, 1.4]}, "q0": {"normal": [0.0, 0.05]}}
+    return d
+
+
+@pytest.fixture(scope="module")
+def short():
+    return scenario_from_dict(_short_dict(), "short")
+
+
+def _run(sc, spec):
+    return simulate(sc.plant, sc.nominal, spec.controller, sc.reference, q0=sc.q0, qd0=sc.qd0, horizon=sc.horizon,
+                    observer=spec.observer, options=sc.options)
 
 
 def test_study_continues_is_seeded_and_best_gains_load_back(short, tmp_path):
-    a = run_tune(short, "ctc_pd", 3, tmp_path / "a", seed=5)
+    a = run_tune(short, "ctc_pd", 3, tmp_path / "a", seed=5, batch=2)
     assert a["trials"] == 3 and a["finite"]
-    again = run_tune(short, "ctc_pd", 5, tmp_path / "a", seed=5)  # the same command, more trials: continues
+    again = run_tune(short, "ctc_pd", 5, tmp_path / "a", seed=5, batch=2)  # the same command, more trials
     assert again["trials"] == 5
     assert again["best_value"] <= a["best_value"]
-    b = run_tune(short, "ctc_pd", 3, tmp_path / "b", seed=5)  # a fresh study with the same seed
+    b = run_tune(short, "ctc_pd", 3, tmp_path / "b", seed=5, batch=2)  # a fresh study with the same seed
     assert b["best_params"] == a["best_params"] and b["best_value"] == a["best_value"]
+    c = run_tune(short, "ctc_pd", 3, tmp_path / "c", seed=6, batch=2)
+    assert c["best_params"] != a["best_params"]
     lo, hi, _ = SPACES["ctc_pd"]["Kp"]
     assert lo <= a["best_params"]["Kp"] <= hi
     sc = merge_controllers(short, again["paths"]["best"])
     spec = sc.controller("ctc_pd_tuned")
     assert spec.controller.Kp == (again["best_params"]["Kp"],) * 2
     # the stored best value is the objective of a run with those gains, recomputed here
-    r = simulate(sc.plant, sc.nominal, spec.controller, sc.reference, q0=sc.q0, qd0=sc.qd0, horizon=sc.horizon,
-                 observer=spec.observer, options=sc.options)
-    assert objective_value(r, tuning_weights(sc)) == pytest.approx(again["best_value"], rel=1e-12)
+    assert objective_value(_run(sc, spec), tuning_weights(sc)) == pytest.approx(again["best_value"], rel=1e-12)
+
+
+def test_trials_do_not_depend_on_the_workers(short, tmp_path):
+    one = run_tune(short, "ctc_pd", 4, tmp_path / "one", seed=2, batch=2, workers=1)
+    two = run_tune(short, "ctc_pd", 4, tmp_path / "two", seed=2, batch=2, workers=2)  # a local Dask cluster
+    assert one["paths"]["trials"].read_bytes() == two["paths"]["trials"].read_bytes()
+    assert one["paths"]["best"].read_bytes() == two["paths"]["best"].read_bytes()
+
+
+def test_objective_over_monte_carlo_samples_is_the_mean_of_the_perturbed_runs(short, tmp_path):
+    res = run_tune(short, "ctc_pd", 1, tmp_path / "mc", seed=3, samples=2, workers=1)
+    assert res["samples"] == 2
+    sc = merge_controllers(short, res["paths"]["best"])
+    spec = sc.controller("ctc_pd_tuned")
+    # independently: rebuild the two perturbed plants from the sweep's documented draw
+    values = []
+    for i in range(2):
+        rng = np.random.default_rng(np.random.SeedSequence(3, spawn_key=(i,)))
+        scale = rng.uniform(1.0, 1.4)  # plant_scale, then q0: the documented order of the draws
+        q0 = np.add(sc.q0, rng.normal(0.0, 0.05, 2))
+        plant = replace(sc.plant, model=sc.plant.model.scaled(scale))
+        r = simulate(plant, sc.nominal, spec.controller, sc.reference, q0=tuple(q0), qd0=sc.qd0, horizon=sc.horizon,
+                     observer=spec.observer, options=sc.options)
+        values.append(objective_value(r, tuning_weights(sc)))
+    assert res["best_value"] == pytest.approx(np.mean(values), rel=1e-12)
+    assert values[0] != values[1]
 
 
 def test_nftsmc_space_respects_the_manifold_constraints(short, tmp_path):
-    res = run_tune(short, "rnftsmc", 3, tmp_path / "n", seed=1)
+    res = run_tune(short, "rnftsmc", 3, tmp_path / "n", seed=1, workers=1)
     p = res["best_params"]
     assert 1.0 < p["beta"] < 2.0 and p["alpha_minus_beta"] > 0  # alpha > beta by construction
+
+
+def _tune_cmd(path, out):
+    return [sys.executable, "-m", "slidingmode.cli", "tune", str(path), "--controller", "ctc_pd", "--trials", "8",
+            "--batch", "4", "--seed", "4", "--workers", "1", "--out", str(out)]
+
+
+def _told(db):
+    if not db.exists():
+        return 0
+    try:
+        with sqlite3.connect(f"file:{db}?mode=ro", uri=True, timeout=0.1) as con:
+            return con.execute("select count(*) from trials where state = 'COMPLETE'").fetchone()[0]
+    except sqlite3.Error:
+        return 0
+
+
+def test_killed_tuning_resumes_to_the_same_files(tmp_path):
+    import tomli_w
+
+    path = tmp_path / "short.toml"
+    path.write_text(tomli_w.dumps(_short_dict()))
+    full = tmp_path / "full"
+    res = subprocess.run(_tune_cmd(path, full), capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stderr
+    killed = tmp_path / "killed"
+    p = subprocess.Popen(_tune_cmd(path, killed), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 300
+    while time.time() < deadline and _told(killed / "study.db") < 1:
+        time.sleep(0.002)
+    os.kill(p.pid, signal.SIGKILL)  # within the first batch: trials asked, some not yet told
+    p.wait()
+    assert 1 <= _told(killed / "study.db") < 8
+    assert not (killed / "best.toml").exists()
+    res = subprocess.run(_tune_cmd(path, killed), capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stderr
+    for name in ("trials.csv", "best.toml"):
+        assert (killed / name).read_bytes() == (full / name).read_bytes(), name
+
+
+def test_tuning_on_a_real_postgresql_server(short, tmp_path, postgres_url):
+    a = run_tune(short, "ctc_pd", 2, tmp_path / "pg", storage=postgres_url, seed=8, batch=2, workers=1)
+    assert a["storage"] == postgres_url and a["trials"] == 2
+    # a second process elsewhere continues the same study through the database
+    b = run_tune(short, "ctc_pd", 4, tmp_path / "elsewhere", storage=postgres_url, seed=8, batch=2, workers=1)
+    assert b["trials"] == 4
+    lite = run_tune(short, "ctc_pd", 4, tmp_path / "lite", seed=8, batch=2, workers=1)  # SQLite, same seed
+    assert b["paths"]["trials"].read_bytes() == lite["paths"]["trials"].read_bytes()
+    assert not (tmp_path / "pg" / "study.db").exists()
+
+
+def test_bad_storage_is_a_clear_error(short, tmp_path):
+    with pytest.raises(Exception, match="storage 'postgresql\\+psycopg2://nobody@127.0.0.1:9/x'"):
+        run_tune(short, "ctc_pd", 1, tmp_path, storage="postgresql+psycopg2://nobody@127.0.0.1:9/x", workers=1)

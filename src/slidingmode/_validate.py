@@ -67,6 +67,13 @@ def nonnegative(name: str, value: float) -> float:
     return value
 
 
+def integer(name: str, value, minimum: int = 0) -> int:
+    """An int (not a bool) >= ``minimum``."""
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < minimum:
+        raise ParameterError(f"{name} must be an integer >= {minimum}, got {value!r}")
+    return int(value)
+
+
 def all_positive(name: str, values: Sequence[float]) -> None:
     for i, v in enumerate(values):
         if not v > 0:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import statistics
 import time
 
-from slidingmode._validate import ParameterError
+from slidingmode._validate import integer
 from slidingmode.scenario import Scenario
 from slidingmode.simulation import simulate
 
@@ -14,8 +14,7 @@ def bench(sc: Scenario, controller: str | None = None, repeat: int = 10) -> dict
     """Run the scenario's ``controller`` (default: ``rnftsmc`` if present, else the first) once
     to warm up (compile or load from the disk cache), then ``repeat`` times; the time is the
     compiled loop's own (``stats["wall_seconds"]``), the minimum is the figure to quote."""
-    if isinstance(repeat, bool) or not isinstance(repeat, int) or repeat < 1:
-        raise ParameterError(f"repeat must be an integer >= 1, got {repeat!r}")
+    integer("repeat", repeat, 1)
     ids = [c.id for c in sc.controllers]
     cid = controller or ("rnftsmc" if "rnftsmc" in ids else ids[0])
     spec = sc.controller(cid)

@@ -75,6 +75,12 @@ def main(argv: list[str] | None = None) -> int:
     tp.add_argument("--trials", type=int, required=True, help="completed trials to reach (a rerun continues)")
     tp.add_argument("--storage", help="Optuna storage URL (default: SQLite in --out)")
     tp.add_argument("--seed", type=int, default=0)
+    tp.add_argument("--samples", type=int, help="score each trial over this many Monte Carlo samples of [sweep] "
+                                                "(default: [tuning] samples, else the scenario's own run)")
+    tp.add_argument("--batch", type=int, default=4, help="trials asked together (results depend on it, not on workers)")
+    tp.add_argument("--workers", type=int, default=None,
+                    help="Dask workers of a local cluster (default: one per core; 1: in this process, no Dask)")
+    tp.add_argument("--scheduler", metavar="ADDRESS", help="use an existing Dask cluster")
     tp.add_argument("--out", required=True)
     sp = sub.add_parser("scenario", help="inspect built-in scenarios")
     ssub = sp.add_subparsers(dest="scmd", required=True)
@@ -97,7 +103,7 @@ def main(argv: list[str] | None = None) -> int:
             from slidingmode.studies.tune import run_tune
 
             res = run_tune(load_scenario(args.scenario), args.controller, args.trials, args.out, args.storage,
-                           args.seed)
+                           args.seed, args.workers, args.scheduler, args.batch, args.samples)
             print(f"{res['trials']} trials in {res['storage']}; best objective {res['best_value']:.6g} with "
                   f"{res['best_params']}; wrote {res['paths']['best']}")
             return 0

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import tomli_w
 
-from slidingmode._validate import ParameterError, joint_vector, nonnegative, positive
+from slidingmode._validate import ParameterError, integer, joint_vector, nonnegative, positive
 from slidingmode.control import LAWS
 from slidingmode.observers import NDOB, NoObserver
 from slidingmode.plants import (
@@ -291,8 +291,9 @@ def scenario_from_dict(d: dict, name: str = "scenario") -> Scenario:
 
     sweep = _wrap("sweep", parse_sweep, d.get("sweep", {}))
     tuning = d.get("tuning", {})
-    _check_keys(tuning, "tuning", set(), {"itae", "chattering", "torque", "penalty"})
-    tuning = {k: _wrap(f"tuning.{k}", nonnegative, f"tuning.{k}", v) for k, v in tuning.items()}
+    _check_keys(tuning, "tuning", set(), {"itae", "chattering", "torque", "penalty", "samples"})
+    tuning = {k: _wrap(f"tuning.{k}", integer if k == "samples" else nonnegative, f"tuning.{k}", v)
+              for k, v in tuning.items()}
     return Scenario(str(d.get("name", name)), str(d.get("description", "")), horizon, options, q0, qd0,
                     nominal, plant, reference, specs, metrics, tuple(fig_ids), sweep, tuning)
 

@@ -21,7 +21,7 @@ from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, replace
 
-from slidingmode._validate import ParameterError
+from slidingmode._validate import ParameterError, integer
 from slidingmode.observers import NoObserver
 from slidingmode.simulation.compose import is_cached, loop_source
 from slidingmode.simulation.simulate import SimOptions, SimulationDivergedError, loop_spec, simulate
@@ -148,8 +148,7 @@ def simulate_many(jobs: Sequence[Job], *, workers: int | None = None, reduce: Ca
     if errors not in ("raise", "return"):
         raise ParameterError(f"errors must be 'raise' or 'return', got {errors!r}")
     workers = default_workers() if workers is None else workers
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise ParameterError(f"workers must be an integer >= 1, got {workers!r}")
+    integer("workers", workers, 1)
     workers = min(workers, max(len(jobs), 1))
     _JOBS, _REDUCE, _ERRORS = jobs, reduce, errors
     try:

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from slidingmode._validate import ParameterError, joint_vector, nonnegative, positive
+from slidingmode._validate import ParameterError, integer, joint_vector, nonnegative, positive
 from slidingmode.observers import NoObserver
 from slidingmode.plants.true_plant import TruePlant
 from slidingmode.reference import Reference
@@ -79,8 +79,7 @@ class SimOptions:
                 object.__setattr__(self, name, tuple(float(v) for v in getattr(self, name)))
         if not isinstance(self.delay, bool):
             raise ParameterError(f"delay must be true or false, got {self.delay!r}")
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
-            raise ParameterError(f"seed must be an integer >= 0, got {self.seed!r}")
+        integer("seed", self.seed)
         if self.velocity_filter is not None:
             object.__setattr__(self, "velocity_filter", nonnegative("velocity_filter", self.velocity_filter))
         for name in ("q_noise", "q_quantum"):

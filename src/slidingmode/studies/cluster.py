@@ -20,7 +20,7 @@ from __future__ import annotations
 import logging
 from collections.abc import Callable, Iterator, Sequence
 
-from slidingmode._validate import ParameterError
+from slidingmode._validate import ParameterError, integer
 from slidingmode.simulation.batch import default_workers
 
 
@@ -37,8 +37,8 @@ class TaskPool:
     """A context manager; :meth:`run` yields ``(index, outcome)`` as tasks finish."""
 
     def __init__(self, workers: int | None = None, scheduler: str | None = None, timeout: float = 20.0):
-        if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
-            raise ParameterError(f"workers must be an integer >= 1, got {workers!r}")
+        if workers is not None:
+            integer("workers", workers, 1)
         if scheduler is not None and (not isinstance(scheduler, str) or not scheduler):
             raise ParameterError(f"scheduler must be an address such as 'tcp://127.0.0.1:8786', got {scheduler!r}")
         self.scheduler = scheduler

@@ -37,7 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from slidingmode import metrics as mt
-from slidingmode._validate import ParameterError
+from slidingmode._validate import ParameterError, integer
 from slidingmode.io import atomic_path, write_text
 from slidingmode.simulation import Job, SimulationDivergedError, compile_missing
 from slidingmode.studies.cluster import TaskPool
@@ -199,11 +199,7 @@ def run_sweep(sc, samples: int, seed: int, out: str | Path, workers: int | None 
 
     if not sc.sweep:
         raise ParameterError(f"scenario {sc.name!r} has no [sweep] table of distributions")
-    for name, v in (("samples", samples), ("chunk", chunk)):
-        if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-            raise ParameterError(f"{name} must be an integer >= 1, got {v!r}")
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise ParameterError(f"seed must be an integer >= 0, got {seed!r}")
+    samples, chunk, seed = integer("samples", samples, 1), integer("chunk", chunk, 1), integer("seed", seed)
     pool = TaskPool(workers, scheduler)
     out = Path(out)
     cdir = out / "chunks"

@@ -4,25 +4,38 @@ The objective (weights in the scenario's ``[tuning]`` table, defaults below) is
 
     J = w_itae * sum_i ITAE_i + w_chattering * sum_i chattering_i + w_torque * max_i |tau_i|
 
-on the scenario's run (a diverged run scores ``penalty``). The search space per law is in
-:data:`SPACES`: one value shared by all joints for each gain (a per-joint space would multiply
-the dimension by n for the same trial budget), inside the law's validated ranges (e.g.
-``1 < beta < 2 < alpha``). The study lives in an Optuna storage (default: SQLite in ``DIR``;
-any URL Optuna accepts, e.g. PostgreSQL); running the same command again continues it up to
-``--trials`` completed trials. TPE is seeded, so a serial study is reproducible. The best gains
-are written as ``DIR/best.toml``, a ``[[controllers]]`` fragment that ``slidingmode run`` and
-``sweep`` accept with ``--controllers``.
+on the scenario's run, or its mean over a few Monte Carlo samples of the scenario's ``[sweep]``
+(``--samples``; the same samples for every trial); a diverged run scores ``penalty``. The
+search space per law is in :data:`SPACES`: one value shared by all joints for each gain (a
+per-joint space would multiply the dimension by n for the same trial budget), inside the law's
+validated ranges (e.g. ``1 < beta < 2 < alpha``).
+
+The study lives in an Optuna storage (default: SQLite in ``DIR``; any URL Optuna accepts, e.g.
+``postgresql://user@host/db``, which lets tuning runs on several machines keep one study).
+Trials are asked in batches, evaluated in parallel on a local Dask cluster, an existing one
+(``--scheduler``) or in process (``--workers 1``), and told; each trial's sampler is seeded by
+``(seed, trial index)``, so the trials depend only on the seed and the batch size, whatever the
+workers. Running the same command again continues the study up to ``--trials`` trials; a run
+killed at any moment (trials asked but not told included) resumes to the same trials and files.
+The best gains are written as ``DIR/best.toml``, a ``[[controllers]]`` fragment that
+``slidingmode run`` and ``sweep`` accept with ``--controllers``; ``DIR/trials.csv`` lists every
+trial.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
+
 from slidingmode import metrics as mt
-from slidingmode._validate import ParameterError
+from slidingmode._validate import ParameterError, integer
 from slidingmode.io import write_text
-from slidingmode.simulation import SimulationDivergedError, simulate
+from slidingmode.simulation import SimulationDivergedError, compile_missing
+from slidingmode.studies.cluster import TaskPool
+from slidingmode.studies.progress import progress_bar
 
 # law -> gain -> (low, high, log); ranges inside each law's constraints
 SPACES: dict[str, dict[str, tuple[float, float, bool]]] = {
@@ -38,6 +51,7 @@ DEFAULT_WEIGHTS = {"itae": 1.0, "chattering": 1e-4, "torque": 1e-4, "penalty": 1
 
 
 def tuning_weights(sc) -> dict[str, float]:
+    """The objective's weights (and ``samples``): the defaults updated by the scenario's ``[tuning]``."""
     w = dict(DEFAULT_WEIGHTS)
     w.update(getattr(sc, "tuning", {}) or {})
     return w
@@ -75,56 +89,133 @@ def objective_value(r, w: dict) -> float:
                  + w["torque"] * mt.max_abs_torque(r).max())
 
 
-def run_tune(sc, cid: str, trials: int, out: str | Path, storage: str | None = None, seed: int = 0) -> dict:
-    """Run or continue the study of controller ``cid`` to ``trials`` completed trials."""
-    optuna = _optuna()
-    if isinstance(trials, bool) or not isinstance(trials, int) or trials < 1:
-        raise ParameterError(f"trials must be an integer >= 1, got {trials!r}")
+def objective_jobs(sc, cid: str, table: dict, samples: int, seed: int) -> list:
+    """The runs that score one gain table: the scenario's own run (``samples=0``), or Monte Carlo
+    samples ``0 .. samples-1`` of its ``[sweep]`` distributions drawn with ``seed`` (the same
+    samples for every trial: common random numbers)."""
+    from slidingmode.studies.sweep import draw_sample, perturbed_jobs
+
     spec = sc.controller(cid)
-    law_cls = type(spec.controller)
+    ctrl = type(spec.controller).from_table(table, sc.nominal.n_joints)
+    one = replace(sc, controllers=(replace(spec, controller=ctrl),))
+    if samples == 0:
+        return perturbed_jobs(one, {})
+    if not sc.sweep:
+        raise ParameterError(f"tuning over samples needs a [sweep] table in scenario {sc.name!r}")
+    return [perturbed_jobs(one, draw_sample(sc, seed, i))[0] for i in range(samples)]
+
+
+def evaluate(jobs: list, w: dict) -> dict:
+    """Mean objective over ``jobs`` (a diverged run scores ``w['penalty']``); a Dask task."""
+    values, diverged = [], 0
+    for job in jobs:
+        try:
+            values.append(objective_value(job.run(), w))
+        except SimulationDivergedError:
+            values.append(w["penalty"])
+            diverged += 1
+    return {"value": float(np.mean(values)), "diverged": diverged}
+
+
+def _slot_seed(seed: int, index: int) -> int:
+    return int(np.random.SeedSequence(seed, spawn_key=(index,)).generate_state(1)[0])
+
+
+def run_tune(sc, cid: str, trials: int, out: str | Path, storage: str | None = None, seed: int = 0,
+             workers: int | None = 1, scheduler: str | None = None, batch: int = 4, samples: int | None = None,
+             progress: bool | None = None) -> dict:
+    """Run or continue the study of controller ``cid`` until trials ``0 .. trials-1`` are complete.
+
+    Trials go in batches of ``batch``: the batch's gains are all asked (trial ``k`` from a TPE
+    sampler seeded by ``(seed, k)``, seeing the trials of earlier batches), then evaluated in
+    parallel on a :class:`~slidingmode.studies.cluster.TaskPool` (``workers``, ``scheduler``),
+    then told. So the trials depend on ``seed`` and ``batch`` only, not on the worker count, the
+    pool, or where a killed run was resumed: trials asked but never told are evaluated on
+    resumption with the gains they were given. ``samples`` (default: the scenario's
+    ``[tuning] samples``, else 0) scores each trial over that many Monte Carlo samples.
+    """
+    optuna = _optuna()
+    trials = integer("trials", trials, 1)
+    batch = integer("batch", batch, 1)
+    seed = integer("seed", seed)
+    spec = sc.controller(cid)
     n = sc.nominal.n_joints
     w = tuning_weights(sc)
+    samples = integer("samples", int(w.get("samples", 0)) if samples is None else samples)
+    objective_jobs(sc, cid, spec.controller.table(), samples, seed)  # checks the setup before any work
+    space = set(SPACES.get(spec.controller.law, ()))
+    pool = TaskPool(workers, scheduler)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     storage = storage or f"sqlite:///{(out / 'study.db').resolve()}"
     optuna.logging.set_verbosity(optuna.logging.WARNING)
-    study = optuna.create_study(study_name=f"{sc.name}-{cid}", storage=storage, load_if_exists=True,
-                                direction="minimize", sampler=optuna.samplers.TPESampler(seed=seed))
+    name = f"{sc.name}-{cid}"
+    try:
+        study = optuna.create_study(study_name=name, storage=storage, load_if_exists=True, direction="minimize")
+    except Exception as exc:  # an unreachable database, a missing driver: say which storage
+        raise ParameterError(f"storage {storage!r}: {type(exc).__name__}: {exc}") from None
+    Complete, Running = optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.RUNNING
 
-    def objective(trial):
-        table = suggest_table(trial, spec, n)
-        ctrl = law_cls.from_table(table, n)
-        try:
-            r = simulate(sc.plant, sc.nominal, ctrl, sc.reference, q0=sc.q0, qd0=sc.qd0, horizon=sc.horizon,
-                         observer=spec.observer, options=sc.options)
-        except SimulationDivergedError as exc:
-            trial.set_user_attr("diverged", str(exc))
-            return w["penalty"]
-        trial.set_user_attr("itae", mt.itae(r).tolist())
-        return objective_value(r, w)
+    def by_index() -> dict:
+        return {t.user_attrs["index"]: t for t in study.get_trials(deepcopy=False, states=(Complete, Running))
+                if "index" in t.user_attrs}
 
-    done = sum(t.state == optuna.trial.TrialState.COMPLETE for t in study.trials)
-    if done < trials:
-        study.optimize(objective, n_trials=trials - done)
-    best = study.best_trial
+    nbatches = math.ceil(trials / batch)
+    known = by_index()
+    first = sum(i in known and known[i].state == Complete for i in range(trials))
+    with pool, progress_bar(trials, f"tune {cid}", progress) as advance:
+        advance(first)
+        for b in range(nbatches):
+            known = by_index()
+            todo = []  # (trial, gain table) to evaluate
+            for k in range(b * batch, min((b + 1) * batch, trials)):
+                t = known.get(k)
+                if t is not None and t.state == Complete:
+                    continue
+                if t is not None and set(t.params) == space:  # asked, never told: evaluate its gains
+                    todo.append((optuna.trial.Trial(study, t._trial_id), t.params))
+                    continue
+                if t is not None:  # killed while its gains were drawn: draw them again
+                    study.tell(t.number, state=optuna.trial.TrialState.FAIL)
+                study.sampler = optuna.samplers.TPESampler(seed=_slot_seed(seed, k))
+                trial = study.ask()
+                trial.set_user_attr("index", k)
+                suggest_table(trial, spec, n)
+                todo.append((trial, trial.params))
+            if not todo:
+                continue
+            jobs = [objective_jobs(sc, cid, suggest_table(optuna.trial.FixedTrial(p), spec, n), samples, seed)
+                    for _, p in todo]
+            compile_missing(jobs[0][:1], 1)
+            for k, res in pool.run(evaluate, [(j, w) for j in jobs]):
+                trial = todo[k][0]
+                trial.set_user_attr("diverged_runs", res["diverged"])
+                study.tell(trial, res["value"])
+                advance(1)
+    done = sorted((i, t) for i, t in by_index().items() if i < trials)
+    best_index, best = min(done, key=lambda it: (it[1].value, it[0]))
     table = suggest_table(optuna.trial.FixedTrial(best.params), spec, n)
+    over = f"{samples} Monte Carlo samples" if samples else "the scenario's run"
     fragment = {"controllers": [{"id": f"{cid}_tuned", "label": f"{spec.label}, tuned", "law": spec.controller.law,
                                  **table, "observer": spec.observer.to_dict(),
-                                 "source": f"slidingmode tune, {len(study.trials)} trials, objective {best.value:.6g}"}]}
+                                 "source": f"slidingmode tune, trial {best_index} of {trials} (seed {seed}, batch "
+                                           f"{batch}), objective {best.value:.6g} over {over}"}]}
+    import pandas as pd
     import tomli_w
 
     paths = {"best": out / "best.toml", "trials": out / "trials.csv"}
     write_text(paths["best"], tomli_w.dumps(fragment))
-    df = study.trials_dataframe(attrs=("number", "value", "params", "state"))
-    write_text(paths["trials"], df.to_csv(index=False))
-    return {"best_value": best.value, "best_params": best.params, "trials": len(study.trials),
-            "storage": storage, "paths": paths, "finite": math.isfinite(best.value) and best.value < w["penalty"]}
+    rows = [{"trial": i, "value": t.value, "diverged_runs": t.user_attrs.get("diverged_runs", 0),
+             **{f"params_{k}": v for k, v in sorted(t.params.items())}} for i, t in done]
+    write_text(paths["trials"], pd.DataFrame(rows).to_csv(index=False))
+    return {"best_value": best.value, "best_params": best.params, "best_trial": best_index, "trials": len(done),
+            "samples": samples, "storage": storage, "paths": paths,
+            "finite": math.isfinite(best.value) and best.value < w["penalty"]}
 
 
 def merge_controllers(sc, fragment_path: str | Path):
     """``sc`` with the ``[[controllers]]`` of a TOML fragment added (or replacing equal ids)."""
     import tomllib
-    from dataclasses import replace
 
     from slidingmode.scenario import ScenarioError, _parse_controller
 
