@@ -1,4 +1,4 @@
-"""Command line: ``slidingmode reproduce|run|bench|scenario show``."""
+"""Command line: ``slidingmode reproduce|run|bench|sweep|tune|study|scenario show``."""
 
 from __future__ import annotations
 
@@ -82,6 +82,19 @@ def main(argv: list[str] | None = None) -> int:
                     help="Dask workers of a local cluster (default: one per core; 1: in this process, no Dask)")
     tp.add_argument("--scheduler", metavar="ADDRESS", help="use an existing Dask cluster")
     tp.add_argument("--out", required=True)
+    yp = sub.add_parser("study", help="run a built-in study (resumable with the same --out)")
+    yp.add_argument("study", choices=["sun2022-ranking"])
+    yp.add_argument("--out", required=True)
+    yp.add_argument("--trials", type=int, default=24, help="Optuna trials per controller (the same for all)")
+    yp.add_argument("--samples", type=int, default=12, help="Monte Carlo samples per condition")
+    yp.add_argument("--tune-samples", type=int, default=0,
+                    help="score each trial over this many Monte Carlo samples (default 0: the scenario's run)")
+    yp.add_argument("--batch", type=int, default=4, help="trials asked together")
+    yp.add_argument("--seed", type=int, default=0)
+    yp.add_argument("--condition", action="append", help="only this condition (repeatable; default: all)")
+    yp.add_argument("--workers", type=int, default=None,
+                    help="Dask workers of a local cluster (default: one per core; 1: in this process, no Dask)")
+    yp.add_argument("--scheduler", metavar="ADDRESS", help="use an existing Dask cluster")
     sp = sub.add_parser("scenario", help="inspect built-in scenarios")
     ssub = sp.add_subparsers(dest="scmd", required=True)
     sh = ssub.add_parser("show", help="print the fully resolved TOML of a scenario")
@@ -106,6 +119,14 @@ def main(argv: list[str] | None = None) -> int:
                            args.seed, args.workers, args.scheduler, args.batch, args.samples)
             print(f"{res['trials']} trials in {res['storage']}; best objective {res['best_value']:.6g} with "
                   f"{res['best_params']}; wrote {res['paths']['best']}")
+            return 0
+        if args.cmd == "study":
+            from slidingmode.studies.ranking import run_ranking
+
+            res = run_ranking(args.out, args.trials, args.samples, args.seed, args.tune_samples, args.batch,
+                              args.workers, args.scheduler, args.condition)
+            print(res["report"])
+            print(f"wrote {res['paths']['report']} in {res['seconds']:.0f} s")
             return 0
         if args.cmd == "bench":
             from slidingmode.bench import bench, format_bench

@@ -34,7 +34,8 @@ def _dask():
 
 
 class TaskPool:
-    """A context manager; :meth:`run` yields ``(index, outcome)`` as tasks finish."""
+    """A context manager (re-entrant: nested uses share one cluster); :meth:`run` yields
+    ``(index, outcome)`` as tasks finish."""
 
     def __init__(self, workers: int | None = None, scheduler: str | None = None, timeout: float = 20.0):
         if workers is not None:
@@ -45,19 +46,22 @@ class TaskPool:
         self.timeout = timeout  # s, to reach the scheduler
         self.workers = default_workers() if workers is None else workers
         self._client = self._cluster = None
+        self._depth = 0  # entered how many times: a study shares one pool among its sweeps and tunings
 
     @property
     def in_process(self) -> bool:
         return self.scheduler is None and self.workers == 1
 
     def __enter__(self) -> TaskPool:
-        if self.in_process:
+        self._depth += 1
+        if self.in_process or self._depth > 1:
             return self
         distributed = _dask()
         if self.scheduler is not None:
             try:
                 self._client = distributed.Client(self.scheduler, timeout=f"{self.timeout}s")
             except OSError as exc:
+                self._depth -= 1
                 raise ParameterError(f"scheduler: cannot reach a Dask scheduler at {self.scheduler!r}: {exc}") from None
         else:
             self._cluster = distributed.LocalCluster(n_workers=self.workers, threads_per_worker=1, processes=True,
@@ -66,6 +70,9 @@ class TaskPool:
         return self
 
     def __exit__(self, *exc) -> None:
+        self._depth -= 1
+        if self._depth > 0:
+            return
         if self._client is not None:
             self._client.close()
         if self._cluster is not None:

@@ -189,7 +189,8 @@ def sample_task(jobs: list[Job], ids: list[str], seed: int, i: int, values: dict
 
 
 def run_sweep(sc, samples: int, seed: int, out: str | Path, workers: int | None = None, chunk: int = 8,
-              figures: bool = True, progress: bool | None = None, scheduler: str | None = None) -> dict[str, Path]:
+              figures: bool = True, progress: bool | None = None, scheduler: str | None = None,
+              pool: TaskPool | None = None) -> dict[str, Path]:
     """Run (or resume) the sweep; returns the paths written.
 
     ``workers``/``scheduler`` choose the :class:`~slidingmode.studies.cluster.TaskPool` (default:
@@ -200,7 +201,7 @@ def run_sweep(sc, samples: int, seed: int, out: str | Path, workers: int | None 
     if not sc.sweep:
         raise ParameterError(f"scenario {sc.name!r} has no [sweep] table of distributions")
     samples, chunk, seed = integer("samples", samples, 1), integer("chunk", chunk, 1), integer("seed", seed)
-    pool = TaskPool(workers, scheduler)
+    pool = pool or TaskPool(workers, scheduler)  # a pool passed in (a study's) overrides workers/scheduler
     out = Path(out)
     cdir = out / "chunks"
     cdir.mkdir(parents=True, exist_ok=True)

@@ -84,6 +84,13 @@ def suggest_table(trial, spec, n: int) -> dict:
     return t
 
 
+def tuned_spec(spec, params: dict, n: int, suffix: str = "_tuned"):
+    """``spec`` with the gains of an Optuna parameter set (e.g. a study's best)."""
+    table = suggest_table(_optuna().trial.FixedTrial(params), spec, n)
+    return replace(spec, id=spec.id + suffix, label=f"{spec.label}, tuned", paper_iae=None, paper_itae=None,
+                   controller=type(spec.controller).from_table(table, n))
+
+
 def objective_value(r, w: dict) -> float:
     return float(w["itae"] * mt.itae(r).sum() + w["chattering"] * mt.chattering_index(r).sum()
                  + w["torque"] * mt.max_abs_torque(r).max())
@@ -123,7 +130,7 @@ def _slot_seed(seed: int, index: int) -> int:
 
 def run_tune(sc, cid: str, trials: int, out: str | Path, storage: str | None = None, seed: int = 0,
              workers: int | None = 1, scheduler: str | None = None, batch: int = 4, samples: int | None = None,
-             progress: bool | None = None) -> dict:
+             progress: bool | None = None, pool: TaskPool | None = None) -> dict:
     """Run or continue the study of controller ``cid`` until trials ``0 .. trials-1`` are complete.
 
     Trials go in batches of ``batch``: the batch's gains are all asked (trial ``k`` from a TPE
@@ -144,7 +151,7 @@ def run_tune(sc, cid: str, trials: int, out: str | Path, storage: str | None = N
     samples = integer("samples", int(w.get("samples", 0)) if samples is None else samples)
     objective_jobs(sc, cid, spec.controller.table(), samples, seed)  # checks the setup before any work
     space = set(SPACES.get(spec.controller.law, ()))
-    pool = TaskPool(workers, scheduler)
+    pool = pool or TaskPool(workers, scheduler)  # a pool passed in (a study's) overrides workers/scheduler
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     storage = storage or f"sqlite:///{(out / 'study.db').resolve()}"
