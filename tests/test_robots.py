@@ -148,3 +148,51 @@ def test_sun2022_on_mujoco_matches_our_sampled_loop(sun2022):
     # same model, same sampled control, different integrator details: IAE within 0.1 %
     np.testing.assert_allclose(metrics.iae(m), metrics.iae(a), rtol=1e-3)
     assert np.abs(m.q - a.q).max() < 1e-3
+
+
+@pytest.mark.parametrize("name", ["panda", "ur5"])
+def test_chain_mjcf_agrees_with_pinocchio_and_with_the_kernel_when_perturbed(name):
+    """Our MJCF of a chain (the model MuJoCo simulates as a true plant) against Pinocchio on the
+    URDF's chain, and, scaled and with a payload, against our RNEA kernel."""
+    from slidingmode.plants.mujoco_plant import chain_mjcf, mass_and_bias
+
+    rng = np.random.default_rng(11)
+    pm, chain = MODELS[name]
+    pd = pm.createData()
+    perturbed = chain.with_params(inertia_scale=1.2, payload_mass=2.0, payload_com=(0.0, 0.0, 0.05))
+    for c, check in ((chain, "pinocchio"), (perturbed, "kernel")):
+        mm = mujoco.MjModel.from_xml_string(chain_mjcf(c))
+        dd = mujoco.MjData(mm)
+        for _ in range(100):
+            q, qd = rng.uniform(-np.pi, np.pi, pm.nq), rng.uniform(-3, 3, pm.nv)
+            M, h = mass_and_bias(mm, dd, q, qd)
+            if check == "pinocchio":
+                Mp = pin.crba(pm, pd, q)
+                Mp, hp = np.triu(Mp) + np.triu(Mp, 1).T, pin.nonLinearEffects(pm, pd, q, qd)
+            else:
+                Mp, hp = c.mass_matrix(q), c.bias(q, qd)
+            assert _rel(M, Mp) < 1e-12, (name, check)
+            assert _rel(h, hp) < 1e-12, (name, check)
+
+
+def test_panda_on_mujoco_matches_our_sampled_loop():
+    """The panda scenario (payload event included) with MuJoCo as the true plant against our loop
+    with the same 1 kHz sampled control."""
+    from dataclasses import replace
+
+    from slidingmode import metrics
+    from slidingmode.scenario import load_scenario
+    from slidingmode.simulation import simulate
+    from slidingmode.simulation.mujoco_sim import simulate_mujoco
+
+    sc = load_scenario("panda")
+    spec = sc.controller("rnftsmc")
+    # at the scenario's dt = 1 ms MuJoCo's held friction and disturbance cost up to 34 % of joint
+    # 7's (tiny) IAE; at 0.2 ms both integrators have converged to within 2 %
+    opts = replace(sc.options, dt=2e-4, control_period=1e-3)
+    kw = dict(q0=sc.q0, qd0=sc.qd0, horizon=6.0, observer=spec.observer, options=opts)
+    a = simulate(sc.plant, sc.nominal, spec.controller, sc.reference, **kw)
+    m = simulate_mujoco(sc.plant, sc.nominal, spec.controller, sc.reference, **kw)
+    assert sc.plant.events[0].time < 6.0  # the payload lands inside the run
+    np.testing.assert_allclose(metrics.iae(m), metrics.iae(a), rtol=3e-2)
+    assert np.abs(m.q - a.q).max() < 5e-4

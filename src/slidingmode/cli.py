@@ -45,7 +45,7 @@ def main(argv: list[str] | None = None) -> int:
     rp.add_argument("--no-figures", action="store_true")
     rp.add_argument("--controller", action="append", help="run only this controller id (repeatable)")
     rp.add_argument("--mujoco", action="store_true",
-                    help="also run rnftsmc with the true plant on MuJoCo and compare in report.md (arm2 scenarios)")
+                    help="also run rnftsmc with the true plant on MuJoCo and compare in report.md")
     rn = sub.add_parser("run", help="run a scenario TOML file (see `slidingmode scenario show sun2022`)")
     rn.add_argument("file")
     rn.add_argument("--out", required=True)

@@ -61,20 +61,29 @@ def run_scenario(sc: Scenario, controllers: list[str] | None = None, theory: boo
     return ScenarioRun(sc, results, dict(zip(extra, outs[len(jobs):], strict=True)))
 
 
-def mujoco_comparison(sc: Scenario, cid: str = "rnftsmc", control_period: float = 1e-3) -> dict[str, SimulationResult]:
+def mujoco_comparison(sc: Scenario, cid: str = "rnftsmc", control_period: float = 1e-3,
+                      refine: int | None = None) -> dict[str, SimulationResult]:
     """``cid`` with the true plant on MuJoCo and, for a like-for-like reference, on our loop, both
     with the control sampled at ``control_period`` (MuJoCo cannot run control at its inner
-    stages). Keys: ``analytic_sampled``, ``mujoco``."""
+    stages). Keys: ``analytic_sampled``, ``mujoco``; with ``refine`` > 1 (default: 5 when the
+    scenario's dt exceeds 1e-4 s, else none) also ``analytic_fine`` and ``mujoco_fine``, the same
+    pair at ``dt / refine``, which shows how much of the difference is the integration step
+    (MuJoCo holds friction and the disturbance over its step)."""
     from dataclasses import replace
 
     from slidingmode.simulation import simulate
     from slidingmode.simulation.mujoco_sim import simulate_mujoco
 
     spec = sc.controller(cid)
-    opts = replace(sc.options, control_period=control_period)
-    kw = dict(q0=sc.q0, qd0=sc.qd0, horizon=sc.horizon, observer=spec.observer, options=opts)
-    return {"analytic_sampled": simulate(sc.plant, sc.nominal, spec.controller, sc.reference, **kw),
-            "mujoco": simulate_mujoco(sc.plant, sc.nominal, spec.controller, sc.reference, **kw)}
+    refine = (5 if sc.options.dt > 1e-4 else 1) if refine is None else refine
+    out = {}
+    for suffix, dt in (("sampled", sc.options.dt), ("fine", sc.options.dt / refine))[: 1 + (refine > 1)]:
+        opts = replace(sc.options, dt=dt, control_period=control_period)
+        kw = dict(q0=sc.q0, qd0=sc.qd0, horizon=sc.horizon, observer=spec.observer, options=opts)
+        out[f"analytic_{suffix}"] = simulate(sc.plant, sc.nominal, spec.controller, sc.reference, **kw)
+        out["mujoco" if suffix == "sampled" else "mujoco_fine"] = simulate_mujoco(
+            sc.plant, sc.nominal, spec.controller, sc.reference, **kw)
+    return out
 
 
 def _fmt(x) -> str:

@@ -243,23 +243,36 @@ def engine_section(run) -> list[str]:
     cont = run.results.get("rnftsmc")
     rows = [("our RK4, continuous-time control (the canonical run)", cont)] if cont is not None else []
     cp = e["mujoco"].stats["control_period"]
+    mj = f"MuJoCo {e['mujoco'].stats['mujoco_version']} ({e['mujoco'].stats['integrator']})"
     rows += [(f"our RK4, control sampled at {1 / cp:g} Hz", e["analytic_sampled"]),
-             (f"MuJoCo {e['mujoco'].stats['mujoco_version']} ({e['mujoco'].stats['integrator']}), control at {1 / cp:g} Hz",
-              e["mujoco"])]
-    out = ["RNFTSMC + NDOB. MuJoCo steps the arm (our MJCF of eq 47) at the same dt; friction and the disturbance "
+             (f"{mj}, control at {1 / cp:g} Hz", e["mujoco"])]
+    if "mujoco_fine" in e:
+        dtf = e["mujoco_fine"].stats["dt"]
+        rows += [(f"our RK4, dt = {dtf:g} s, control at {1 / cp:g} Hz", e["analytic_fine"]),
+                 (f"{mj}, dt = {dtf:g} s, control at {1 / cp:g} Hz", e["mujoco_fine"])]
+    what = "our MJCF of eq 47" if run.scenario.plant.model.__class__.__name__ == "TwoLinkArm" else \
+        "our MJCF of the serial chain, rebuilt at the payload event"
+    out = [f"RNFTSMC + NDOB. MuJoCo steps the arm ({what}) at the same dt; friction and the disturbance "
            "are applied per MuJoCo step (held inside its RK4 step, where our RK4 evaluates them at every stage), and "
            "the control is sampled because MuJoCo cannot call the controller at its inner stages.", "",
            "| run | IAE | ITAE | max abs(e) after the load step | wall s |", "|---|---|---|---|---|"]
     for name, r in rows:
         out.append(f"| {name} | {_v(mt.iae(r))} | {_v(mt.itae(r))} | {_v(mt.max_abs_error(r, run.scenario.metrics.after))} "
                    f"| {r.stats['wall_seconds']:.2f} |")
-    a, m = e["analytic_sampled"], e["mujoco"]
-    d_iae = 100 * (mt.iae(m) - mt.iae(a)) / mt.iae(a)
-    d_itae = 100 * (mt.itae(m) - mt.itae(a)) / mt.itae(a)
-    out += ["", f"MuJoCo against our loop with the same sampling: IAE {_v(d_iae)} %, ITAE {_v(d_itae)} % (joint 1 / 2); "
-            f"largest difference in q {np.abs(m.q - a.q).max():.3g} rad. We attribute what remains to the friction and "
-            "disturbance held inside MuJoCo's step (Coulomb friction switches with the sign of qd, which crosses zero "
-            "often after the load step); this run does not isolate it further."]
+
+    def diff(a, m):
+        return (f"IAE {_v(100 * (mt.iae(m) - mt.iae(a)) / mt.iae(a))} %, ITAE "
+                f"{_v(100 * (mt.itae(m) - mt.itae(a)) / mt.itae(a))} % (per joint); largest difference in q "
+                f"{np.abs(m.q - a.q).max():.3g} rad")
+
+    out += ["", f"MuJoCo against our loop with the same sampling: {diff(e['analytic_sampled'], e['mujoco'])}."]
+    if "mujoco_fine" in e:
+        out += ["", f"The same pair at dt = {e['mujoco_fine'].stats['dt']:g} s: "
+                f"{diff(e['analytic_fine'], e['mujoco_fine'])}. What shrinks with the step is the integration: "
+                "MuJoCo holds friction (which switches with the sign of qd) and the disturbance over its step."]
+    else:
+        out += ["", "We attribute what remains to the friction and disturbance held inside MuJoCo's step (Coulomb "
+                "friction switches with the sign of qd, which crosses zero often after the load step)."]
     return out
 
 

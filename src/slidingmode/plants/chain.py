@@ -263,14 +263,22 @@ class SerialChain:
     def n_joints(self) -> int:
         return len(self.links)
 
-    def pack(self) -> np.ndarray:
-        out = [float(self.n_joints), *self.gravity]
+    def effective_links(self) -> tuple[Link, ...]:
+        """The links as the dynamics see them: masses and inertias scaled, the payload merged
+        into the last link (what :meth:`pack` compiles and the MuJoCo model is built from)."""
+        out = []
         k = self.inertia_scale
         for i, link in enumerate(self.links):
             mass, com, inertia = k * link.mass, np.asarray(link.com, float), k * np.asarray(link.inertia, float)
             if i == self.n_joints - 1 and self.payload_mass > 0:
                 mass, com, inertia = _combine(mass, com, inertia, self.payload_mass, self.payload_com)
-            out += replace(link, mass=float(mass), com=tuple(com), inertia=tuple(np.ravel(inertia))).pack()
+            out.append(replace(link, mass=float(mass), com=tuple(com), inertia=tuple(np.ravel(inertia))))
+        return tuple(out)
+
+    def pack(self) -> np.ndarray:
+        out = [float(self.n_joints), *self.gravity]
+        for link in self.effective_links():
+            out += link.pack()
         return np.array(out, dtype=np.float64)
 
     def scaled(self, factor: float) -> SerialChain:

@@ -1,4 +1,5 @@
-"""MuJoCo as a true plant: the paper's arm as our own MJCF, or a robot's URDF loaded into MuJoCo.
+"""MuJoCo as a true plant: our own MJCF of the paper's arm or of any serial chain (Panda, UR5),
+or a robot's URDF loaded into MuJoCo.
 
 MuJoCo integrates with its own integrator at its own time step; :func:`slidingmode.simulation.
 simulate_mujoco` calls its C core once per step and the controller at the control rate. The
@@ -51,6 +52,44 @@ def arm2_mjcf(arm: TwoLinkArm, timestep: float = 1e-4, integrator: str = "RK4") 
   </worldbody>
 </mujoco>
 """
+
+
+def chain_mjcf(chain, timestep: float = 1e-3, integrator: str = "RK4") -> str:
+    """A :class:`~slidingmode.plants.chain.SerialChain` as MJCF: one body per link, placed and
+    oriented by the joint placement, a hinge about the joint axis with the armature, and the
+    link's mass, centre of mass and full inertia as the chain's dynamics see them (scaled, with
+    the payload merged), so a payload event rebuilds the model like any other parameter change."""
+    mujoco = _mujoco()
+
+    def num(v):
+        return " ".join(repr(float(x)) for x in v)
+
+    body, close = [], []
+    for i, link in enumerate(chain.effective_links()):
+        quat = np.zeros(4)
+        mujoco.mju_mat2Quat(quat, np.asarray(link.rotation, float).ravel())
+        I = np.reshape(link.inertia, (3, 3))
+        ind = "  " * (i + 2)
+        body += [f'{ind}<body name="link{i + 1}" pos="{num(link.translation)}" quat="{num(quat)}">',
+                 f'{ind}  <joint name="{link.name}" type="hinge" axis="{num(link.axis)}" armature="{link.armature!r}"/>',
+                 f'{ind}  <inertial pos="{num(link.com)}" mass="{link.mass!r}" '
+                 f'fullinertia="{num((I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2]))}"/>']
+        close.insert(0, f"{ind}</body>")
+    return "\n".join([f'<mujoco model="{chain.name}">',
+                      '  <compiler angle="radian" inertiafromgeom="false" balanceinertia="false"/>',
+                      f'  <option gravity="{num(chain.gravity)}" timestep="{timestep!r}" integrator="{integrator}"/>',
+                      "  <worldbody>", *body, *close, "  </worldbody>", "</mujoco>", ""])
+
+
+def plant_mjcf(model, timestep: float, integrator: str = "RK4") -> str:
+    """MJCF of a true-plant model: the paper's arm or a serial chain."""
+    from slidingmode.plants.chain import SerialChain
+
+    if isinstance(model, TwoLinkArm):
+        return arm2_mjcf(model, timestep, integrator)
+    if isinstance(model, SerialChain):
+        return chain_mjcf(model, timestep, integrator)
+    raise ParameterError(f"MuJoCo plants are built from a TwoLinkArm or a SerialChain, got {type(model).__name__}")
 
 
 def urdf_for_mujoco(urdf_text: str, fixed_joints: tuple[str, ...] = ()) -> str:

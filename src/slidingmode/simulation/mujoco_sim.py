@@ -11,7 +11,9 @@ evaluated once per MuJoCo step from the current state and time and applied as ge
 evaluates them at every stage. Timed events rebuild the MuJoCo model from the changed arm at the
 step boundary and carry the state over.
 
-Supported plants: the paper's two-link arm (``TruePlant`` of a :class:`~slidingmode.plants.TwoLinkArm`).
+Supported plants: the paper's two-link arm (:class:`~slidingmode.plants.TwoLinkArm`) and any
+:class:`~slidingmode.plants.chain.SerialChain` (the Panda, the UR5), each through our own MJCF
+(:func:`~slidingmode.plants.mujoco_plant.plant_mjcf`); a payload event rebuilds the chain's model.
 """
 
 from __future__ import annotations
@@ -24,10 +26,9 @@ import numpy as np
 from numba import njit
 
 from slidingmode._validate import ParameterError
-from slidingmode.plants.arm2 import TwoLinkArm
 from slidingmode.plants.disturbance import sinusoid_sum
 from slidingmode.plants.friction import viscous_coulomb
-from slidingmode.plants.mujoco_plant import _mujoco, arm2_mjcf
+from slidingmode.plants.mujoco_plant import _mujoco, plant_mjcf
 from slidingmode.simulation.simulate import SimOptions, SimulationDivergedError, SimulationResult, check_run
 
 
@@ -59,16 +60,16 @@ def simulate_mujoco(plant, nominal, controller, reference, *, q0, qd0, horizon: 
                              "filtering or torque limits yet; use simulate for those")
     observer, q0, qd0, horizon, nsteps, log_every, ctrl_every = check_run(
         plant, nominal, controller, reference, observer, q0, qd0, horizon, options)
-    if not isinstance(plant.model, TwoLinkArm):
-        raise ParameterError(f"simulate_mujoco supports the TwoLinkArm plant, got {type(plant.model).__name__}")
     n = plant.n_joints
     dt = options.dt
     models = plant.models()
     event_steps = list(plant.event_steps(dt))
 
     def build(arm):
-        m = mujoco.MjModel.from_xml_string(arm2_mjcf(arm, dt, integrator))
+        m = mujoco.MjModel.from_xml_string(plant_mjcf(arm, dt, integrator))
         return m, mujoco.MjData(m)
+
+    plant_mjcf(models[0], dt, integrator)  # an unsupported model type is an error before any work
 
     model, data = build(models[0])
     data.qpos[:] = q0
