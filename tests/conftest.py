@@ -58,6 +58,7 @@ def dask_scheduler(tmp_path_factory):
     sfile = d / "scheduler.json"
     cli = [sys.executable, "-m", "dask"]
     procs = [subprocess.Popen([*cli, "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
+                               "--dashboard-address", "127.0.0.1:0",
                                "--scheduler-file", str(sfile)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
     try:
         deadline = time.time() + 60

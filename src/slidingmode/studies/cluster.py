@@ -65,7 +65,8 @@ class TaskPool:
                 raise ParameterError(f"scheduler: cannot reach a Dask scheduler at {self.scheduler!r}: {exc}") from None
         else:
             self._cluster = distributed.LocalCluster(n_workers=self.workers, threads_per_worker=1, processes=True,
-                                                     dashboard_address=None, silence_logs=logging.ERROR)
+                                                     dashboard_address=None, silence_logs=logging.ERROR,
+                                                     scheduler_kwargs={"dashboard_address": "127.0.0.1:0"})
             self._client = distributed.Client(self._cluster)
         return self
 

@@ -213,6 +213,14 @@ def report(tables, claims: dict, tuned: dict, runs: dict, info: dict) -> str:
         lines.append(f"- With the {g} gains, the paper's ranking holds (significantly, on all four metrics) in: "
                      f"{', '.join(held) or 'no condition'}; it breaks (a rival significantly lower on some metric) "
                      f"in: {', '.join(broke) or 'no condition'}.")
+    for c in dict.fromkeys(c for c, _ in claims):
+        t = tables[(tables["condition"] == c) & ~tables["controller"].str.endswith("_paper")]
+        ours = t[t["controller"] == "rnftsmc"].set_index("metric")["mean"]
+        beaten = {m: t[(t["metric"] == m) & (t["mean"] < ours[m])]["controller"].tolist() for m in METRICS}
+        text = "; ".join(f"{m} by {', '.join(v)}" for m, v in beaten.items() if v)
+        lines.append(f"- {c}, among all tuned controllers: RNFTSMC has the lowest mean on "
+                     f"{', '.join(m for m, v in beaten.items() if not v) or 'no metric'}"
+                     + (f"; it is beaten on {text}." if text else "."))
     lines += ["", "Where neither, some differences are not distinguishable at this budget; more samples "
               "(`--samples`) narrow the intervals, more trials (`--trials`) tune further.", ""]
     return "\n".join(lines)
