@@ -90,9 +90,9 @@ def test_nftsmc_space_respects_the_manifold_constraints(short, tmp_path):
     assert 1.0 < p["beta"] < 2.0 and p["alpha_minus_beta"] > 0  # alpha > beta by construction
 
 
-def _tune_cmd(path, out):
-    return [sys.executable, "-m", "slidingmode.cli", "tune", str(path), "--controller", "ctc_pd", "--trials", "8",
-            "--batch", "4", "--seed", "4", "--workers", "1", "--out", str(out)]
+def _tune_cmd(path, out, *extra, trials="8"):
+    return [sys.executable, "-m", "slidingmode.cli", "tune", str(path), "--controller", "ctc_pd", "--trials", trials,
+            "--batch", "4", "--seed", "4", "--workers", "1", "--out", str(out), *extra]
 
 
 def _told(db):
@@ -137,8 +137,37 @@ def test_tuning_on_a_real_postgresql_server(short, tmp_path, postgres_url):
     lite = run_tune(short, "ctc_pd", 4, tmp_path / "lite", seed=8, batch=2, workers=1)  # SQLite, same seed
     assert b["paths"]["trials"].read_bytes() == lite["paths"]["trials"].read_bytes()
     assert not (tmp_path / "pg" / "study.db").exists()
+    with pytest.raises(Exception, match="was run with .*'seed': 8.*this run has .*'seed': 9"):
+        run_tune(short, "ctc_pd", 4, tmp_path / "other", storage=postgres_url, seed=9, batch=2, workers=1)
 
 
 def test_bad_storage_is_a_clear_error(short, tmp_path):
     with pytest.raises(Exception, match="storage 'postgresql\\+psycopg2://nobody@127.0.0.1:9/x'"):
         run_tune(short, "ctc_pd", 1, tmp_path, storage="postgresql+psycopg2://nobody@127.0.0.1:9/x", workers=1)
+
+
+def test_two_tune_processes_share_one_study_on_postgresql(tmp_path, postgres_url):
+    """Two ``tune`` commands (as on two machines) on one PostgreSQL study split its batches and
+    end with the trials and best gains of a single process."""
+    import optuna
+    import tomli_w
+
+    d = _short_dict()
+    d["name"] = "shared"
+    d["simulation"]["horizon"] = 2.0
+    path = tmp_path / "short.toml"
+    path.write_text(tomli_w.dumps(d))
+    extra = ("--samples", "4")
+    single = subprocess.run(_tune_cmd(path, tmp_path / "single", *extra, trials="24"), capture_output=True,
+                            text=True, timeout=600)
+    assert single.returncode == 0, single.stderr
+    procs = [subprocess.Popen([*_tune_cmd(path, tmp_path / out, *extra, trials="24"), "--storage", postgres_url],
+                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True) for out in ("a", "b")]
+    for p in procs:
+        assert p.wait(timeout=600) == 0, p.stderr.read()
+    for out in ("a", "b"):
+        for name in ("trials.csv", "best.toml"):
+            assert (tmp_path / out / name).read_bytes() == (tmp_path / "single" / name).read_bytes(), (out, name)
+    workers = {t.user_attrs["worker"] for t in optuna.load_study(study_name="shared-ctc_pd", storage=postgres_url).trials
+               if t.state == optuna.trial.TrialState.COMPLETE}
+    assert len(workers) == 2, "both processes should have evaluated trials"

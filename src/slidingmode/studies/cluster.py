@@ -80,6 +80,15 @@ class TaskPool:
             self._cluster.close()
         self._client = self._cluster = None
 
+    @property
+    def capacity(self) -> int:
+        """How many tasks run at once: 1 in process, else the cluster's worker threads."""
+        if self.in_process:
+            return 1
+        if self._client is None:
+            return self.workers
+        return max(1, sum(w["nthreads"] for w in self._client.scheduler_info()["workers"].values()))
+
     def describe(self) -> str:
         if self.in_process:
             return "in this process"

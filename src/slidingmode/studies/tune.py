@@ -24,7 +24,12 @@ trial.
 
 from __future__ import annotations
 
+import functools
 import math
+import os
+import socket
+import time
+import warnings
 from dataclasses import replace
 from pathlib import Path
 
@@ -128,19 +133,58 @@ def _slot_seed(seed: int, index: int) -> int:
     return int(np.random.SeedSequence(seed, spawn_key=(index,)).generate_state(1)[0])
 
 
+HEARTBEAT = 2  # s between heartbeats of the trials a process is evaluating
+GRACE = 10  # s without a heartbeat after which another process takes the trial over
+
+
+def propose(optuna, history: list, spec, n: int, seed: int, k: int) -> dict:
+    """Trial ``k``'s gains: a TPE sampler seeded by ``(seed, k)`` on an in-memory copy of
+    ``history`` (the completed trials of earlier batches, in index order) and nothing else, so
+    they do not depend on which process asks, when, or what else the shared study holds."""
+    scratch = optuna.create_study(direction="minimize", sampler=optuna.samplers.TPESampler(seed=_slot_seed(seed, k)))
+    scratch.add_trials(history)
+    trial = scratch.ask()
+    suggest_table(trial, spec, n)
+    return dict(trial.params)
+
+
+def _heartbeats(storage, alive: set, stop) -> None:
+    while not stop.wait(HEARTBEAT):
+        for trial_id in list(alive):
+            storage.record_heartbeat(trial_id)
+
+
+def _quiet_optuna(fn):
+    """Silence Optuna's notes on what we use on purpose: heartbeats without ``Study.optimize``,
+    and the experimental status of heartbeats and ``PartialFixedSampler``."""
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message=r".*(is experimental|an experimental feature)")
+            warnings.filterwarnings("ignore", message="Heartbeat of storage is supposed to be used with Study.optimize")
+            return fn(*args, **kwargs)
+    return wrapper
+
+
+@_quiet_optuna
 def run_tune(sc, cid: str, trials: int, out: str | Path, storage: str | None = None, seed: int = 0,
              workers: int | None = 1, scheduler: str | None = None, batch: int = 4, samples: int | None = None,
              progress: bool | None = None, pool: TaskPool | None = None) -> dict:
     """Run or continue the study of controller ``cid`` until trials ``0 .. trials-1`` are complete.
 
-    Trials go in batches of ``batch``: the batch's gains are all asked (trial ``k`` from a TPE
-    sampler seeded by ``(seed, k)``, seeing the trials of earlier batches), then evaluated in
-    parallel on a :class:`~slidingmode.studies.cluster.TaskPool` (``workers``, ``scheduler``),
-    then told. So the trials depend on ``seed`` and ``batch`` only, not on the worker count, the
-    pool, or where a killed run was resumed: trials asked but never told are evaluated on
-    resumption with the gains they were given. ``samples`` (default: the scenario's
+    Trials go in batches of ``batch``. Trial ``k``'s gains come from :func:`propose` (a TPE
+    sampler seeded by ``(seed, k)`` that sees the completed trials of the earlier batches only);
+    the free trials of a batch are claimed in the study, evaluated in parallel on a
+    :class:`~slidingmode.studies.cluster.TaskPool` (``workers``, ``scheduler``) and told; the next
+    batch starts when all of them are complete. So the trials depend on ``seed`` and ``batch``
+    only: not on the workers, nor on how many processes share the study (several ``tune``
+    commands on several machines with one ``storage`` split each batch between them), nor on a
+    kill: a trial whose process stopped sending heartbeats for :data:`GRACE` seconds is marked
+    failed and asked again, with the same gains. ``samples`` (default: the scenario's
     ``[tuning] samples``, else 0) scores each trial over that many Monte Carlo samples.
     """
+    import threading
+
     optuna = _optuna()
     trials = integer("trials", trials, 1)
     batch = integer("batch", batch, 1)
@@ -150,55 +194,85 @@ def run_tune(sc, cid: str, trials: int, out: str | Path, storage: str | None = N
     w = tuning_weights(sc)
     samples = integer("samples", int(w.get("samples", 0)) if samples is None else samples)
     objective_jobs(sc, cid, spec.controller.table(), samples, seed)  # checks the setup before any work
-    space = set(SPACES.get(spec.controller.law, ()))
     pool = pool or TaskPool(workers, scheduler)  # a pool passed in (a study's) overrides workers/scheduler
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     storage = storage or f"sqlite:///{(out / 'study.db').resolve()}"
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     name = f"{sc.name}-{cid}"
-    try:
-        study = optuna.create_study(study_name=name, storage=storage, load_if_exists=True, direction="minimize")
-    except Exception as exc:  # an unreachable database, a missing driver: say which storage
-        raise ParameterError(f"storage {storage!r}: {type(exc).__name__}: {exc}") from None
+    kw = {"connect_args": {"timeout": 60}} if storage.startswith("sqlite") else {}
+    for attempt in range(4):  # processes starting together on a fresh database race to create its tables
+        try:
+            db = optuna.storages.RDBStorage(storage, engine_kwargs=kw, heartbeat_interval=HEARTBEAT,
+                                            grace_period=GRACE)
+            study = optuna.create_study(study_name=name, storage=db, load_if_exists=True, direction="minimize")
+            break
+        except Exception as exc:  # an unreachable database, a missing driver: say which storage
+            if attempt == 3 or "IntegrityError" not in type(exc).__name__ + repr(exc):
+                raise ParameterError(f"storage {storage!r}: {type(exc).__name__}: {exc}") from None
+            time.sleep(0.5 * (attempt + 1))
+    protocol = {"seed": seed, "batch": batch, "samples": samples, "weights": {k: w[k] for k in sorted(w)}}
+    stored = study.user_attrs.get("protocol")
+    if stored is None:
+        study.set_user_attr("protocol", protocol)
+    elif stored != protocol:  # trials of another seed, batch or objective would be mixed in
+        raise ParameterError(f"study {name!r} in {storage!r} was run with {stored}; this run has {protocol}. "
+                             "Use the same settings to continue it, or another storage")
     Complete, Running = optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.RUNNING
 
-    def by_index() -> dict:
-        return {t.user_attrs["index"]: t for t in study.get_trials(deepcopy=False, states=(Complete, Running))
-                if "index" in t.user_attrs}
+    def by_index() -> dict:  # index -> its trial: a complete one if any, else a running one
+        out = {}
+        for t in study.get_trials(deepcopy=False, states=(Running, Complete)):
+            k = t.user_attrs.get("index")
+            if k is not None and (k not in out or t.state == Complete):
+                out[k] = t
+        return out
 
     nbatches = math.ceil(trials / batch)
     known = by_index()
-    first = sum(i in known and known[i].state == Complete for i in range(trials))
-    with pool, progress_bar(trials, f"tune {cid}", progress) as advance:
-        advance(first)
-        for b in range(nbatches):
-            known = by_index()
-            todo = []  # (trial, gain table) to evaluate
-            for k in range(b * batch, min((b + 1) * batch, trials)):
-                t = known.get(k)
-                if t is not None and t.state == Complete:
-                    continue
-                if t is not None and set(t.params) == space:  # asked, never told: evaluate its gains
-                    todo.append((optuna.trial.Trial(study, t._trial_id), t.params))
-                    continue
-                if t is not None:  # killed while its gains were drawn: draw them again
-                    study.tell(t.number, state=optuna.trial.TrialState.FAIL)
-                study.sampler = optuna.samplers.TPESampler(seed=_slot_seed(seed, k))
-                trial = study.ask()
-                trial.set_user_attr("index", k)
-                suggest_table(trial, spec, n)
-                todo.append((trial, trial.params))
-            if not todo:
-                continue
-            jobs = [objective_jobs(sc, cid, suggest_table(optuna.trial.FixedTrial(p), spec, n), samples, seed)
-                    for _, p in todo]
-            compile_missing(jobs[0][:1], 1)
-            for k, res in pool.run(evaluate, [(j, w) for j in jobs]):
-                trial = todo[k][0]
-                trial.set_user_attr("diverged_runs", res["diverged"])
-                study.tell(trial, res["value"])
-                advance(1)
+    alive: set[int] = set()  # trial ids this process is evaluating (kept alive by heartbeats)
+    worker = f"{socket.gethostname()}:{os.getpid()}"
+    stop = threading.Event()
+    beat = threading.Thread(target=_heartbeats, args=(db, alive, stop), daemon=True)
+    beat.start()
+    try:
+        with pool, progress_bar(trials, f"tune {cid}", progress) as advance:
+            advance(sum(i in known and known[i].state == Complete for i in range(trials)))
+            for b in range(nbatches):
+                slots = range(b * batch, min((b + 1) * batch, trials))
+                history = None
+                while True:
+                    optuna.storages.fail_stale_trials(study)
+                    known = by_index()
+                    free = [k for k in slots if k not in known]
+                    if not free:
+                        if all(known[k].state == Complete for k in slots):
+                            break
+                        time.sleep(0.2)  # another process is evaluating the rest of this batch
+                        continue
+                    free = free[:pool.capacity]  # claim what we run at once; others may take the rest
+                    if history is None:  # fixed from here on: batches before b are complete
+                        history = [known[i] for i in range(b * batch)]
+                    todo = []
+                    for k in free:
+                        params = propose(optuna, history, spec, n, seed, k)
+                        study.sampler = optuna.samplers.PartialFixedSampler(params, optuna.samplers.RandomSampler())
+                        trial = study.ask()
+                        db.record_heartbeat(trial._trial_id)  # before the claim: a claimed trial has a heartbeat
+                        alive.add(trial._trial_id)
+                        trial.set_user_attr("worker", worker)  # who evaluates it
+                        trial.set_user_attr("index", k)  # the claim
+                        todo.append((trial, suggest_table(trial, spec, n)))
+                    jobs = [objective_jobs(sc, cid, table, samples, seed) for _, table in todo]
+                    compile_missing(jobs[0][:1], 1)
+                    for k, res in pool.run(evaluate, [(j, w) for j in jobs]):
+                        trial = todo[k][0]
+                        trial.set_user_attr("diverged_runs", res["diverged"])
+                        study.tell(trial, res["value"])
+                        alive.discard(trial._trial_id)
+                        advance(1)
+    finally:
+        stop.set()
     done = sorted((i, t) for i, t in by_index().items() if i < trials)
     best_index, best = min(done, key=lambda it: (it[1].value, it[0]))
     table = suggest_table(optuna.trial.FixedTrial(best.params), spec, n)
