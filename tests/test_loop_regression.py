@@ -27,3 +27,22 @@ def test_same_results_as_before_the_speed_work(sun2022, cid, mode):
         ref = golden[f"{cid}/{mode}/{f}"]
         got = getattr(r, f)[::50]
         np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max(), err_msg=f)
+
+
+def test_borrowed_views_keep_size_and_copy():
+    """The loop's refcount-free views must behave as arrays inside kernels (``.size``, ``.copy()``:
+    the CRBA copies its parameter vector); an unset item count once made the copy garbage."""
+    from numba import njit
+
+    from slidingmode.simulation._borrow import borrow, borrow_fixed
+
+    @njit
+    def use(a, m):
+        v, w = borrow(a), borrow_fixed(m, 3)
+        return v.size, v.copy(), w.size, w.copy()
+
+    a, m = np.arange(7.0), np.arange(9.0).reshape(3, 3)
+    n, c, nm, cm = use(a, m)
+    assert n == 7 and nm == 9
+    np.testing.assert_array_equal(c, a)
+    np.testing.assert_array_equal(cm, m)

@@ -5,7 +5,6 @@ import pytest
 
 pin = pytest.importorskip("pinocchio")
 
-from slidingmode.linalg import solve_spd  # noqa: E402
 from slidingmode.plants import TwoLinkArm  # noqa: E402
 from slidingmode.robots import arm2_pinocchio, chain_from_pinocchio, load_robot, pinocchio_model  # noqa: E402
 
@@ -44,9 +43,8 @@ def test_chain_kernel_matches_pinocchio(name):
         Mk, hk = chain.mass_matrix(q), chain.bias(q, qd)
         assert _rel(Mk, M) < 1e-12
         assert _rel(hk, h) < 1e-12
-        out = np.empty(n)
-        solve_spd(Mk, tau - hk, out)  # the loop's forward dynamics: M qdd = tau - h
-        assert _rel(out, qdd) < 1e-12
+        for route in ("aba", "crba"):  # the true plant's two kernels: ABA, CRBA + Cholesky
+            assert _rel(chain.with_params(forward_algorithm=route).forward(q, qd, tau), qdd) < 1e-12, route
 
 
 def test_paper_arm_analytic_pinocchio_and_chain_agree():

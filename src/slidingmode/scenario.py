@@ -129,18 +129,19 @@ def _parse_arm(t: dict, path: str, base: TwoLinkArm | None = None) -> TwoLinkArm
     return _wrap(path, arm.with_params, **t) if t else arm
 
 
-_ROBOT_KEYS = {"type", "robot", "inertia_scale", "payload_mass", "payload_com"}
+_ROBOT_KEYS = {"type", "robot", "inertia_scale", "payload_mass", "payload_com", "forward_algorithm"}
 
 
 def _parse_robot(t: dict, path: str, default_robot: str | None = None):
-    """``{type = "robot", robot = "panda", inertia_scale = 1.2, payload_mass = 0.0}``."""
+    """``{type = "robot", robot = "panda", inertia_scale = 1.2, payload_mass = 0.0,
+    forward_algorithm = "crba"}`` (the true plant's forward dynamics: ``"crba"`` or ``"aba"``)."""
     from slidingmode.robots import URDFS, load_robot
 
     name = t.get("robot", default_robot)
     if name not in URDFS:
         raise ScenarioError(f"{path}.robot must be one of {sorted(URDFS)}, got {name!r}")
     chain = _wrap(path, load_robot, name)
-    changes = {k: t[k] for k in ("inertia_scale", "payload_mass", "payload_com") if k in t}
+    changes = {k: t[k] for k in ("inertia_scale", "payload_mass", "payload_com", "forward_algorithm") if k in t}
     if "payload_com" in changes:
         changes["payload_com"] = _wrap(f"{path}.payload_com", joint_vector, f"{path}.payload_com", t["payload_com"], 3)
     return _wrap(path, chain.with_params, **changes) if changes else chain
@@ -322,7 +323,7 @@ def _arm_dict(arm) -> dict:
     if isinstance(arm, TwoLinkArm):
         return {"type": "arm2", **{f.name: getattr(arm, f.name) for f in fields(arm)}}
     return {"type": "robot", "robot": arm.name, "inertia_scale": arm.inertia_scale, "payload_mass": arm.payload_mass,
-            "payload_com": list(arm.payload_com)}
+            "payload_com": list(arm.payload_com), "forward_algorithm": arm.forward_algorithm}
 
 
 def _plain(v):

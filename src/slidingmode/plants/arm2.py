@@ -13,6 +13,7 @@ import numpy as np
 from numba import njit
 
 from slidingmode._validate import ParameterError, positive, scalar
+from slidingmode.linalg import solve_spd
 
 
 @njit(forceinline=True)
@@ -44,6 +45,17 @@ def arm2_dynamics(q, qd, p, M, h):
     h[1] += m2 * l2 * g * c12
 
 
+@njit(forceinline=True)
+def arm2_forward(q, qd, taud, fr, p, M, h, qdd):
+    """The true plant's forward dynamics, eq (1): ``M qdd = taud - h - fr`` (``taud``: control
+    torque plus disturbance, ``fr``: friction), by a Cholesky solve of eq (47)'s ``M``; ``h`` is
+    overwritten with the right-hand side."""
+    arm2_dynamics(q, qd, p, M, h)
+    for i in range(2):
+        h[i] = taud[i] - h[i] - fr[i]
+    solve_spd(M, h, qdd)
+
+
 @njit
 def arm2_coriolis_matrix(q, qd, p, C):
     """The matrix ``C(q, qd)`` of eq (47), for analysis and tests (the loop uses ``C qd``)."""
@@ -67,7 +79,8 @@ class TwoLinkArm:
     J2: float = 5.0
     g: float = 9.8
 
-    kernel = arm2_dynamics
+    kernel = arm2_dynamics  # M and h: the nominal model's kernel
+    forward_kernel = arm2_forward  # qdd: the true plant's kernel
     n_joints = 2
     #: parameters that a "x% fluctuation" scales (``g`` is a constant of nature)
     physical = ("m1", "m2", "l1", "l2", "J1", "J2")

@@ -1,12 +1,12 @@
 """A serial chain of revolute joints (an n-joint arm), compiled: the recursive Newton-Euler
-algorithm (RNEA) in numba, built from a Pinocchio model's joint placements and inertias.
+(RNEA), composite-rigid-body (CRBA) and articulated-body (ABA) algorithms in numba, built from a
+Pinocchio model's joint placements and inertias (Featherstone, Rigid Body Dynamics Algorithms,
+2008, Tables 5.1, 6.2 and 7.1).
 
-``h = C(q, qd) qd + G(q)`` is one RNEA pass with ``qdd = 0``; ``M(q)`` is n further passes with
-unit accelerations, no velocity and no gravity (column k of M is the torque that ``qdd = e_k``
-needs; those passes start at joint k and drop the velocity products). The joint transforms
-depend only on q and are computed once for all n + 1 passes. This is one algorithm (not CRBA
-and ABA) for both quantities; tests check it against Pinocchio's ``crba`` and
-``nonLinearEffects`` and, through the loop's Cholesky solve, against ``aba``.
+The controller's nominal model needs ``M(q)`` (CRBA) and ``h = C(q, qd) qd + G(q)`` (one RNEA pass
+with ``qdd = 0``): :func:`chain_dynamics`. The true plant needs ``qdd`` under a torque: ABA,
+:func:`chain_forward`, in O(n) and without forming M. Tests check all three against Pinocchio's
+``crba``, ``nonLinearEffects`` and ``aba``, and MuJoCo's model of the same chain.
 
 Spatial vectors are (angular; linear) in each link's frame (Featherstone's convention); joint i's
 frame is its parent's frame moved by the fixed placement ``(R0_i, p_i)`` and rotated by ``q_i``
@@ -22,6 +22,7 @@ import numpy as np
 from numba import njit
 
 from slidingmode._validate import ParameterError, nonnegative, positive
+from slidingmode.linalg import solve_spd
 
 JOINT_SIZE = 29  # R0 (9, row-major), p (3), axis (3), mass, com (3), inertia about the com (9), armature
 HEADER = 4  # n, gravity (3)
@@ -115,46 +116,29 @@ def _rnea(p, n, R, P, qd, qdd, tau, V, A, F):
 
 
 @njit(forceinline=True)
+def _force_to_parent(R, P, i, n0, n1, n2, f0, f1, f2):
+    """A force ``(n; f)`` of joint i's frame in its parent's frame: ``f_p = R f``,
+    ``n_p = R n + p x (R f)``."""
+    nn0 = R[i, 0] * n0 + R[i, 1] * n1 + R[i, 2] * n2
+    nn1 = R[i, 3] * n0 + R[i, 4] * n1 + R[i, 5] * n2
+    nn2 = R[i, 6] * n0 + R[i, 7] * n1 + R[i, 8] * n2
+    ff0 = R[i, 0] * f0 + R[i, 1] * f1 + R[i, 2] * f2
+    ff1 = R[i, 3] * f0 + R[i, 4] * f1 + R[i, 5] * f2
+    ff2 = R[i, 6] * f0 + R[i, 7] * f1 + R[i, 8] * f2
+    px, py, pz = P[i, 0], P[i, 1], P[i, 2]
+    return nn0 + py * ff2 - pz * ff1, nn1 + pz * ff0 - px * ff2, nn2 + px * ff1 - py * ff0, ff0, ff1, ff2
+
+
+@njit(forceinline=True)
 def _backward(p, n, R, P, tau, F):
     """The RNEA's backward pass: joint torques, and each link's force added to its parent's."""
     for i in range(n - 1, -1, -1):
         o = HEADER + JOINT_SIZE * i
         tau[i] = p[o + 12] * F[i, 0] + p[o + 13] * F[i, 1] + p[o + 14] * F[i, 2]
         if i > 0:
-            # child force to the parent frame: f_p = R f, n_p = R n + p x (R f)
-            nn0 = R[i, 0] * F[i, 0] + R[i, 1] * F[i, 1] + R[i, 2] * F[i, 2]
-            nn1 = R[i, 3] * F[i, 0] + R[i, 4] * F[i, 1] + R[i, 5] * F[i, 2]
-            nn2 = R[i, 6] * F[i, 0] + R[i, 7] * F[i, 1] + R[i, 8] * F[i, 2]
-            ff0 = R[i, 0] * F[i, 3] + R[i, 1] * F[i, 4] + R[i, 2] * F[i, 5]
-            ff1 = R[i, 3] * F[i, 3] + R[i, 4] * F[i, 4] + R[i, 5] * F[i, 5]
-            ff2 = R[i, 6] * F[i, 3] + R[i, 7] * F[i, 4] + R[i, 8] * F[i, 5]
-            px, py, pz = P[i, 0], P[i, 1], P[i, 2]
-            F[i - 1, 0] += nn0 + py * ff2 - pz * ff1
-            F[i - 1, 1] += nn1 + pz * ff0 - px * ff2
-            F[i - 1, 2] += nn2 + px * ff1 - py * ff0
-            F[i - 1, 3] += ff0
-            F[i - 1, 4] += ff1
-            F[i - 1, 5] += ff2
-
-
-@njit
-def _unit_column(p, n, R, P, k, col, A, F):
-    """Column k of M: the RNEA torques for ``qdd = e_k`` with no velocity and no gravity. Links
-    before k do not move, so the forward pass starts at k; all velocity products vanish."""
-    for i in range(k):
-        for c in range(6):
-            F[i, c] = 0.0
-    for i in range(k, n):
-        o = HEADER + JOINT_SIZE * i
-        ax, ay, az = p[o + 12], p[o + 13], p[o + 14]
-        if i == k:
-            dw0, dw1, dw2, dv0, dv1, dv2 = ax, ay, az, 0.0, 0.0, 0.0
-        else:
-            dw0, dw1, dw2, dv0, dv1, dv2 = _motion_to_child(R, P, i, A[i - 1, 0], A[i - 1, 1], A[i - 1, 2],
-                                                            A[i - 1, 3], A[i - 1, 4], A[i - 1, 5])
-        A[i, 0], A[i, 1], A[i, 2], A[i, 3], A[i, 4], A[i, 5] = dw0, dw1, dw2, dv0, dv1, dv2
-        F[i, 0], F[i, 1], F[i, 2], F[i, 3], F[i, 4], F[i, 5] = _inertia_times(p, o, dw0, dw1, dw2, dv0, dv1, dv2)
-    _backward(p, n, R, P, col, F)
+            g = _force_to_parent(R, P, i, F[i, 0], F[i, 1], F[i, 2], F[i, 3], F[i, 4], F[i, 5])
+            for c in range(6):
+                F[i - 1, c] += g[c]
 
 
 @njit(forceinline=True)
@@ -173,29 +157,239 @@ def _inertia_times(p, o, w0, w1, w2, v0, v1, v2):
     return n0, n1, n2, f0, f1, f2
 
 
+@njit(forceinline=True)
+def _rotate3(R, i, A, out, add):
+    """``out (+)= R A R^T`` for 3x3 ``A`` and joint i's rotation ``R`` (child to parent)."""
+    for r in range(3):
+        t0 = R[i, 3 * r] * A[0, 0] + R[i, 3 * r + 1] * A[1, 0] + R[i, 3 * r + 2] * A[2, 0]
+        t1 = R[i, 3 * r] * A[0, 1] + R[i, 3 * r + 1] * A[1, 1] + R[i, 3 * r + 2] * A[2, 1]
+        t2 = R[i, 3 * r] * A[0, 2] + R[i, 3 * r + 1] * A[1, 2] + R[i, 3 * r + 2] * A[2, 2]
+        for c in range(3):
+            v = t0 * R[i, 3 * c] + t1 * R[i, 3 * c + 1] + t2 * R[i, 3 * c + 2]
+            out[r, c] = out[r, c] + v if add else v
+
+
+@njit
+def chain_mass_matrix(p, n, R, P, M):
+    """``M(q)`` by the composite-rigid-body algorithm (CRBA; Featherstone 2008, Table 6.2) on the
+    transforms ``R, P``, plus each joint's armature. The composite inertias are kept as rigid
+    bodies (mass, centre of mass, inertia about it; the layout of ``p``), moved to the parent
+    frame and merged by the parallel-axis theorem, which is cheaper than 6x6 congruences."""
+    cp = p.copy()
+    Ic = np.empty((3, 3))
+    Ip = np.empty((3, 3))
+    for i in range(n - 1, 0, -1):  # composite of link i and its descendants, into link i - 1
+        oc = HEADER + JOINT_SIZE * i
+        op = oc - JOINT_SIZE
+        m2, m1 = cp[oc + 15], cp[op + 15]
+        mt = m1 + m2
+        if m2 <= 0.0:
+            continue
+        c2 = np.empty(3)
+        for r in range(3):  # the child's centre of mass in the parent frame
+            c2[r] = R[i, 3 * r] * cp[oc + 16] + R[i, 3 * r + 1] * cp[oc + 17] + R[i, 3 * r + 2] * cp[oc + 18] + P[i, r]
+            for c in range(3):
+                Ic[r, c] = cp[oc + 19 + 3 * r + c]
+        _rotate3(R, i, Ic, Ip, False)
+        ct = np.empty(3)
+        for r in range(3):
+            ct[r] = (m1 * cp[op + 16 + r] + m2 * c2[r]) / mt
+        d1 = np.empty(3)
+        d2 = np.empty(3)
+        for r in range(3):
+            d1[r] = cp[op + 16 + r] - ct[r]
+            d2[r] = c2[r] - ct[r]
+        s1 = d1[0] * d1[0] + d1[1] * d1[1] + d1[2] * d1[2]
+        s2 = d2[0] * d2[0] + d2[1] * d2[1] + d2[2] * d2[2]
+        for r in range(3):
+            for c in range(3):
+                k = op + 19 + 3 * r + c
+                eye = 1.0 if r == c else 0.0
+                cp[k] += Ip[r, c] + m1 * (s1 * eye - d1[r] * d1[c]) + m2 * (s2 * eye - d2[r] * d2[c])
+        cp[op + 15] = mt
+        cp[op + 16], cp[op + 17], cp[op + 18] = ct[0], ct[1], ct[2]
+    for i in range(n):
+        o = HEADER + JOINT_SIZE * i
+        # the force the composite needs for qdd_i = 1, carried up the chain (F = X^T F)
+        f = _inertia_times(cp, o, p[o + 12], p[o + 13], p[o + 14], 0.0, 0.0, 0.0)
+        M[i, i] = p[o + 12] * f[0] + p[o + 13] * f[1] + p[o + 14] * f[2] + p[o + 28]
+        for j in range(i, 0, -1):
+            f = _force_to_parent(R, P, j, f[0], f[1], f[2], f[3], f[4], f[5])
+            oj = o - JOINT_SIZE * (i - j + 1)
+            M[i, j - 1] = p[oj + 12] * f[0] + p[oj + 13] * f[1] + p[oj + 14] * f[2]
+            M[j - 1, i] = M[i, j - 1]
+
+
 @njit
 def chain_dynamics(q, qd, p, M, h):
-    """Fill ``M = M(q)`` and ``h = C(q, qd) qd + G(q)`` of the chain packed in ``p``."""
+    """Fill ``M = M(q)`` (CRBA) and ``h = C(q, qd) qd + G(q)`` (one RNEA pass with ``qdd = 0``)
+    of the chain packed in ``p``: what a controller's nominal model provides."""
     n = q.shape[0]
     R = np.empty((n, 9))
     P = np.empty((n, 3))
     V = np.empty((n, 6))
     A = np.empty((n, 6))
     F = np.empty((n, 6))
-    e = np.zeros(n)
-    col = np.empty(n)
     _transforms(q, p, n, R, P)
-    _rnea(p, n, R, P, qd, e, h, V, A, F)
-    for k in range(n):
-        _unit_column(p, n, R, P, k, col, A, F)
-        for i in range(n):
-            M[i, k] = col[i]
-        M[k, k] += p[HEADER + JOINT_SIZE * k + 28]  # rotor inertia (armature) of joint k
-    for i in range(n):  # exact symmetry (the columns agree with the rows to rounding)
-        for k in range(i + 1, n):
-            s = 0.5 * (M[i, k] + M[k, i])
-            M[i, k] = s
-            M[k, i] = s
+    _rnea(p, n, R, P, qd, np.zeros(n), h, V, A, F)
+    chain_mass_matrix(p, n, R, P, M)
+
+
+@njit(forceinline=True)
+def _inertia6(p, o, out):
+    """The link's spatial inertia about its joint origin as a 6x6 matrix (the map of
+    :func:`_inertia_times`): ``[[Ic + m (c.c 1 - c c^T), m [c]x], [-m [c]x, m 1]]``."""
+    m = p[o + 15]
+    c0, c1, c2 = p[o + 16], p[o + 17], p[o + 18]
+    cc = c0 * c0 + c1 * c1 + c2 * c2
+    c = (c0, c1, c2)
+    for r in range(3):
+        for k in range(3):
+            out[r, k] = p[o + 19 + 3 * r + k] + m * ((cc if r == k else 0.0) - c[r] * c[k])
+            out[r + 3, k + 3] = m if r == k else 0.0
+    out[0, 3], out[0, 4], out[0, 5] = 0.0, -m * c2, m * c1
+    out[1, 3], out[1, 4], out[1, 5] = m * c2, 0.0, -m * c0
+    out[2, 3], out[2, 4], out[2, 5] = -m * c1, m * c0, 0.0
+    for r in range(3):
+        for k in range(3):
+            out[k + 3, r] = out[r, k + 3]
+
+
+@njit(forceinline=True)
+def _inertia_to_parent(R, P, i, Ia, out, B3, T3):
+    """``out += X^T Ia X`` for a symmetric 6x6 ``Ia`` of joint i's frame (an articulated
+    inertia): blocks rotated, ``R A R^T``, then moved to the parent origin ``p``:
+    ``A' = A + [p]x B^T - B [p]x - [p]x C [p]x``, ``B' = B + [p]x C``, ``C' = C``."""
+    px, py, pz = P[i, 0], P[i, 1], P[i, 2]
+    A = np.empty((3, 3))
+    B = np.empty((3, 3))
+    C = np.empty((3, 3))
+    for r in range(3):
+        for k in range(3):
+            T3[r, k] = Ia[r, k]
+    _rotate3(R, i, T3, A, False)
+    for r in range(3):
+        for k in range(3):
+            T3[r, k] = Ia[r, k + 3]
+    _rotate3(R, i, T3, B, False)
+    for r in range(3):
+        for k in range(3):
+            T3[r, k] = Ia[r + 3, k + 3]
+    _rotate3(R, i, T3, C, False)
+    # [p]x X (rows) and X [p]x (columns) for the 3x3 products
+    for k in range(3):  # B3 = [p]x C
+        B3[0, k] = py * C[2, k] - pz * C[1, k]
+        B3[1, k] = pz * C[0, k] - px * C[2, k]
+        B3[2, k] = px * C[1, k] - py * C[0, k]
+    for r in range(3):
+        for k in range(3):
+            out[r, k + 3] += B[r, k] + B3[r, k]
+            out[k + 3, r] += B[r, k] + B3[r, k]
+            out[r + 3, k + 3] += C[r, k]
+    # A' = A + [p]x B^T - B [p]x - [p]x C [p]x = A + (Bp + B3') ... computed as A - G [p]x + [p]x B^T
+    # with G = B + [p]x C = B + B3
+    for r in range(3):  # T3 = (B + B3) [p]x
+        g0, g1, g2 = B[r, 0] + B3[r, 0], B[r, 1] + B3[r, 1], B[r, 2] + B3[r, 2]
+        T3[r, 0] = g1 * pz - g2 * py
+        T3[r, 1] = g2 * px - g0 * pz
+        T3[r, 2] = g0 * py - g1 * px
+    for k in range(3):  # + [p]x B^T (row r of [p]x times column k of B^T = row k of B)
+        out[0, k] += A[0, k] - T3[0, k] + (py * B[k, 2] - pz * B[k, 1])
+        out[1, k] += A[1, k] - T3[1, k] + (pz * B[k, 0] - px * B[k, 2])
+        out[2, k] += A[2, k] - T3[2, k] + (px * B[k, 1] - py * B[k, 0])
+
+
+@njit
+def chain_forward(q, qd, taud, fr, p, M, h, qdd):
+    """Forward dynamics of the true plant by the articulated-body algorithm (ABA; Featherstone
+    2008, Table 7.1): ``qdd`` under the joint torque ``taud - fr`` (control plus disturbance,
+    minus friction), in O(n); joint armature enters each joint's D. ``M`` and ``h`` are unused
+    (the analytic arm's forward kernel fills them; this signature is the loop's)."""
+    n = q.shape[0]
+    R = np.empty((n, 9))
+    P = np.empty((n, 3))
+    IA = np.empty((n, 6, 6))
+    _transforms(q, p, n, R, P)
+    V = np.empty((n, 6))
+    C = np.empty((n, 6))
+    PA = np.empty((n, 6))
+    U = np.empty((n, 6))
+    D = np.empty(n)
+    u = np.empty(n)
+    for i in range(n):  # velocities, velocity-product accelerations, bias forces
+        o = HEADER + JOINT_SIZE * i
+        _inertia6(p, o, IA[i])
+        ax, ay, az = p[o + 12], p[o + 13], p[o + 14]
+        if i == 0:
+            w0 = w1 = w2 = v0 = v1 = v2 = 0.0
+        else:
+            w0, w1, w2, v0, v1, v2 = _motion_to_child(R, P, i, V[i - 1, 0], V[i - 1, 1], V[i - 1, 2],
+                                                      V[i - 1, 3], V[i - 1, 4], V[i - 1, 5])
+        sx, sy, sz = ax * qd[i], ay * qd[i], az * qd[i]
+        w0 += sx
+        w1 += sy
+        w2 += sz
+        V[i, 0], V[i, 1], V[i, 2], V[i, 3], V[i, 4], V[i, 5] = w0, w1, w2, v0, v1, v2
+        # c = v x (S qd), with S qd = (s; 0): (w x s; v x s)
+        C[i, 0], C[i, 1], C[i, 2] = w1 * sz - w2 * sy, w2 * sx - w0 * sz, w0 * sy - w1 * sx
+        C[i, 3], C[i, 4], C[i, 5] = v1 * sz - v2 * sy, v2 * sx - v0 * sz, v0 * sy - v1 * sx
+        # p = v x* (I v)
+        hn0, hn1, hn2, hf0, hf1, hf2 = _inertia_times(p, o, w0, w1, w2, v0, v1, v2)
+        PA[i, 0] = (w1 * hn2 - w2 * hn1) + (v1 * hf2 - v2 * hf1)
+        PA[i, 1] = (w2 * hn0 - w0 * hn2) + (v2 * hf0 - v0 * hf2)
+        PA[i, 2] = (w0 * hn1 - w1 * hn0) + (v0 * hf1 - v1 * hf0)
+        PA[i, 3] = w1 * hf2 - w2 * hf1
+        PA[i, 4] = w2 * hf0 - w0 * hf2
+        PA[i, 5] = w0 * hf1 - w1 * hf0
+    Ia = np.empty((6, 6))
+    pa = np.empty(6)
+    B3 = np.empty((3, 3))
+    T3 = np.empty((3, 3))
+    for i in range(n - 1, -1, -1):  # articulated inertias and bias forces, leaf to root
+        o = HEADER + JOINT_SIZE * i
+        ax, ay, az = p[o + 12], p[o + 13], p[o + 14]
+        for r in range(6):
+            U[i, r] = IA[i, r, 0] * ax + IA[i, r, 1] * ay + IA[i, r, 2] * az
+        D[i] = ax * U[i, 0] + ay * U[i, 1] + az * U[i, 2] + p[o + 28]
+        u[i] = (taud[i] - fr[i]) - (ax * PA[i, 0] + ay * PA[i, 1] + az * PA[i, 2])
+        if i > 0:
+            for r in range(6):
+                for c in range(6):
+                    Ia[r, c] = IA[i, r, c] - U[i, r] * U[i, c] / D[i]
+            for r in range(6):
+                acc = PA[i, r] + U[i, r] * u[i] / D[i]
+                for k in range(6):
+                    acc += Ia[r, k] * C[i, k]
+                pa[r] = acc
+            _inertia_to_parent(R, P, i, Ia, IA[i - 1], B3, T3)
+            g = _force_to_parent(R, P, i, pa[0], pa[1], pa[2], pa[3], pa[4], pa[5])
+            for r in range(6):
+                PA[i - 1, r] += g[r]
+    a0, a1, a2, a3, a4, a5 = 0.0, 0.0, 0.0, -p[1], -p[2], -p[3]  # gravity as a base acceleration of -g
+    for i in range(n):  # accelerations, root to leaf
+        o = HEADER + JOINT_SIZE * i
+        b = _motion_to_child(R, P, i, a0, a1, a2, a3, a4, a5)
+        a0, a1, a2 = b[0] + C[i, 0], b[1] + C[i, 1], b[2] + C[i, 2]
+        a3, a4, a5 = b[3] + C[i, 3], b[4] + C[i, 4], b[5] + C[i, 5]
+        ua = U[i, 0] * a0 + U[i, 1] * a1 + U[i, 2] * a2 + U[i, 3] * a3 + U[i, 4] * a4 + U[i, 5] * a5
+        qdd[i] = (u[i] - ua) / D[i]
+        a0 += p[o + 12] * qdd[i]
+        a1 += p[o + 13] * qdd[i]
+        a2 += p[o + 14] * qdd[i]
+
+
+@njit
+def chain_forward_crba(q, qd, taud, fr, p, M, h, qdd):
+    """Forward dynamics as :func:`chain_forward` computes it, by another route: ``M`` (CRBA) and
+    ``h`` (RNEA), then a Cholesky solve of ``M qdd = taud - h - fr``, O(n^3) but with smaller
+    constants than ABA for short chains. ``h`` is overwritten with the right-hand side."""
+    chain_dynamics(q, qd, p, M, h)
+    for i in range(q.shape[0]):
+        h[i] = taud[i] - h[i] - fr[i]
+    solve_spd(M, h, qdd)
+
+
+FORWARD = {"aba": chain_forward, "crba": chain_forward_crba}
 
 
 @dataclass(frozen=True)
@@ -251,13 +445,22 @@ class SerialChain:
     payload_mass: float = 0.0
     payload_com: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
-    kernel = chain_dynamics
+    forward_algorithm: str = "crba"  # the true plant's forward dynamics: "crba" (CRBA + Cholesky) or "aba"
+
+    kernel = chain_dynamics  # M (CRBA) and h (RNEA): the nominal model's kernel
+
+    @property
+    def forward_kernel(self):
+        """The true plant's kernel (``qdd``), by :attr:`forward_algorithm`."""
+        return FORWARD[self.forward_algorithm]
 
     def __post_init__(self):
         if not self.links:
             raise ParameterError("a SerialChain needs at least one link")
         object.__setattr__(self, "inertia_scale", positive("inertia_scale", self.inertia_scale))
         object.__setattr__(self, "payload_mass", nonnegative("payload_mass", self.payload_mass))
+        if self.forward_algorithm not in FORWARD:
+            raise ParameterError(f"forward_algorithm must be one of {sorted(FORWARD)}, got {self.forward_algorithm!r}")
 
     @property
     def n_joints(self) -> int:
@@ -285,7 +488,7 @@ class SerialChain:
         return replace(self, inertia_scale=self.inertia_scale * positive("factor", factor))
 
     def with_params(self, **changes) -> SerialChain:
-        allowed = {"payload_mass", "payload_com", "inertia_scale"}
+        allowed = {"payload_mass", "payload_com", "inertia_scale", "forward_algorithm"}
         unknown = set(changes) - allowed
         if unknown:
             raise ParameterError(f"unknown parameter(s) {sorted(unknown)} of a SerialChain; known: {sorted(allowed)}")
@@ -295,6 +498,14 @@ class SerialChain:
         M = np.empty((self.n_joints, self.n_joints))
         chain_dynamics(np.asarray(q, float), np.zeros(self.n_joints), self.pack(), M, np.empty(self.n_joints))
         return M
+
+    def forward(self, q, qd, tau) -> np.ndarray:
+        """``qdd`` under the joint torque ``tau`` (by :attr:`forward_algorithm`)."""
+        n = self.n_joints
+        qdd = np.empty(n)
+        self.forward_kernel(np.asarray(q, float), np.asarray(qd, float), np.asarray(tau, float), np.zeros(n),
+                            self.pack(), np.empty((n, n)), np.empty(n), qdd)
+        return qdd
 
     def bias(self, q, qd) -> np.ndarray:
         h = np.empty(self.n_joints)

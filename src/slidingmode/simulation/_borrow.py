@@ -15,6 +15,7 @@ them for the whole call and touches each owner again at the end.
 
 from __future__ import annotations
 
+import numpy as np
 from numba import types
 from numba.core import cgutils
 from numba.extending import intrinsic
@@ -25,11 +26,13 @@ def _view(context, builder, aryty, value, shape=None):
     dst = context.make_array(aryty)(context, builder)
     dst.data = src.data
     dst.itemsize = src.itemsize
+    intp = context.get_value_type(types.intp)
     if shape is None:
         dst.shape = src.shape
         dst.strides = src.strides
+        dst.nitems = src.nitems  # left unset, .size and .copy() of a view would read garbage
     else:
-        intp = context.get_value_type(types.intp)
+        dst.nitems = intp(int(np.prod(shape)))
         item = context.get_abi_sizeof(context.get_data_type(aryty.dtype))
         strides = [item * (shape[-1] if d == 0 and len(shape) == 2 else 1) for d in range(len(shape))]
         dst.shape = cgutils.pack_array(builder, [intp(s) for s in shape])

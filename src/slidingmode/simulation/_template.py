@@ -19,7 +19,6 @@ import math
 import numpy as np
 from numba import njit
 
-from slidingmode.linalg import solve_spd
 from slidingmode.simulation._borrow import borrow, borrow_fixed
 {imports}
 
@@ -72,14 +71,13 @@ def _eval_py(t, x, compute_ctrl, use_held, held, p_true, p_nom, p_fr, p_dist, p_
         for i in range(N):
             tau[i] = held[i]
     # true plant, eq (1): M qdd = tau + tau_d - C qd - G - F
-    true_dynamics(q, qd, p_true, M, h)
     friction(q, qd, p_fr, fr)
     if t != tlast[1]:
         disturbance(t, p_dist, d)
         tlast[1] = t
     for i in range(N):
-        rhs[i] = tau[i] + d[i] - h[i] - fr[i]
-    solve_spd(M, rhs, qdd)
+        rhs[i] = tau[i] + d[i]
+    true_forward(q, qd, rhs, fr, p_true, M, h, qdd)
     for i in range(N):
         dx[i] = qd[i]
         dx[N + i] = qdd[i]

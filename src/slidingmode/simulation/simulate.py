@@ -159,7 +159,7 @@ def loop_spec(plant, nominal, controller, reference, observer) -> tuple[dict, tu
     """The kernels and sizes ``(n, nz, nc, ws)`` that pick the compiled loop of a run."""
     n = plant.n_joints
     kernels = {
-        "true_dynamics": plant.model.kernel,
+        "true_forward": plant.model.forward_kernel,
         "nominal_dynamics": nominal.kernel,
         "friction": plant.friction.kernel,
         "disturbance": plant.disturbance.kernel,
