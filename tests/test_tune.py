@@ -65,6 +65,12 @@ def test_trials_do_not_depend_on_the_workers(short, tmp_path):
     assert one["paths"]["best"].read_bytes() == two["paths"]["best"].read_bytes()
 
 
+def test_trials_on_a_real_dask_cluster_equal_the_in_process_ones(short, tmp_path, dask_scheduler):
+    one = run_tune(short, "ctc_pd", 4, tmp_path / "one", seed=3, batch=2, workers=1)
+    remote = run_tune(short, "ctc_pd", 4, tmp_path / "remote", seed=3, batch=2, scheduler=dask_scheduler)
+    assert one["paths"]["trials"].read_bytes() == remote["paths"]["trials"].read_bytes()
+
+
 def test_objective_over_monte_carlo_samples_is_the_mean_of_the_perturbed_runs(short, tmp_path):
     res = run_tune(short, "ctc_pd", 1, tmp_path / "mc", seed=3, samples=2, workers=1)
     assert res["samples"] == 2
