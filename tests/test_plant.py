@@ -102,3 +102,11 @@ def test_reference_derivatives_are_analytic():
     qr, qdr, qddr = s(0.7)
     np.testing.assert_allclose([qr[0], qdr[0], qddr[0]],
                                [1 + 2 * np.sin(2.1 + 0.5), 6 * np.cos(2.6), -18 * np.sin(2.6)], rtol=1e-14)
+
+
+def test_mass_matrices_of_a_stack_equal_one_by_one(rng):
+    from slidingmode.plants import TwoLinkArm
+
+    arm = TwoLinkArm()
+    Q = rng.uniform(-3, 3, (50, 2))
+    np.testing.assert_array_equal(arm.mass_matrices(Q), np.stack([arm.mass_matrix(q) for q in Q]))

@@ -105,7 +105,7 @@ def measured_bounds(r, nominal, t_from: float) -> dict:
     """Over ``t >= t_from``: ``sup ||Gamma||`` (D), ``sup ||Gamma - Gamma_hat||`` (d),
     ``sup ||M0(q)^-1||_2`` and ``sup ||S||``."""
     w = r.t >= t_from
-    minv = max(1.0 / np.linalg.eigvalsh(nominal.mass_matrix(q))[0] for q in r.q[w])
+    minv = float((1.0 / np.linalg.eigvalsh(nominal.mass_matrices(r.q[w]))[:, 0]).max())
     return {
         "t_from": t_from,
         "D": float(np.linalg.norm(r.gamma[w], axis=1).max()),

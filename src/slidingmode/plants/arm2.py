@@ -56,6 +56,15 @@ def arm2_forward(q, qd, taud, fr, p, M, h, qdd):
     solve_spd(M, h, qdd)
 
 
+@njit(cache=True)  # safe to cache: the kernel it inlines lives in this file
+def arm2_mass_matrices(Q, p, out):
+    """``out[k] = M(Q[k])`` for a stack of configurations (one call, not one per sample)."""
+    h = np.empty(2)
+    qd = np.zeros(2)
+    for k in range(Q.shape[0]):
+        arm2_dynamics(Q[k], qd, p, out[k], h)
+
+
 @njit
 def arm2_coriolis_matrix(q, qd, p, C):
     """The matrix ``C(q, qd)`` of eq (47), for analysis and tests (the loop uses ``C qd``)."""
@@ -114,6 +123,13 @@ class TwoLinkArm:
         h = np.empty(2)
         arm2_dynamics(np.asarray(q, float), np.zeros(2), self.pack(), M, h)
         return M
+
+    def mass_matrices(self, Q) -> np.ndarray:
+        """``M(q)`` for each row of ``Q`` (shape ``(k, 2)``), in one compiled call."""
+        Q = np.ascontiguousarray(Q, dtype=float)
+        out = np.empty((Q.shape[0], 2, 2))
+        arm2_mass_matrices(Q, self.pack(), out)
+        return out
 
     def bias(self, q, qd) -> np.ndarray:
         """``C(q, qd) qd + G(q)``."""

@@ -378,6 +378,16 @@ def chain_forward(q, qd, taud, fr, p, M, h, qdd):
         a2 += p[o + 14] * qdd[i]
 
 
+@njit(cache=True)  # safe to cache: every kernel it inlines lives in this file
+def chain_mass_matrices(Q, p, out):
+    """``out[k] = M(Q[k])`` for a stack of configurations (one call, not one per sample)."""
+    n = Q.shape[1]
+    h = np.empty(n)
+    qd = np.zeros(n)
+    for k in range(Q.shape[0]):
+        chain_dynamics(Q[k], qd, p, out[k], h)
+
+
 @njit
 def chain_forward_crba(q, qd, taud, fr, p, M, h, qdd):
     """Forward dynamics as :func:`chain_forward` computes it, by another route: ``M`` (CRBA) and
@@ -498,6 +508,13 @@ class SerialChain:
         M = np.empty((self.n_joints, self.n_joints))
         chain_dynamics(np.asarray(q, float), np.zeros(self.n_joints), self.pack(), M, np.empty(self.n_joints))
         return M
+
+    def mass_matrices(self, Q) -> np.ndarray:
+        """``M(q)`` for each row of ``Q`` (shape ``(k, n)``), in one compiled call."""
+        Q = np.ascontiguousarray(Q, dtype=float)
+        out = np.empty((Q.shape[0], self.n_joints, self.n_joints))
+        chain_mass_matrices(Q, self.pack(), out)
+        return out
 
     def forward(self, q, qd, tau) -> np.ndarray:
         """``qdd`` under the joint torque ``tau`` (by :attr:`forward_algorithm`)."""
