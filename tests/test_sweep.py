@@ -5,7 +5,9 @@ import signal
 import subprocess
 import sys
 import time
+import tomllib
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -70,6 +72,26 @@ def test_pool_arguments_are_checked_and_an_unreachable_scheduler_is_a_clear_erro
     with pytest.raises(ParameterError, match="cannot reach a Dask scheduler at 'tcp://127.0.0.1:9'"):
         with TaskPool(scheduler="tcp://127.0.0.1:9", timeout=1):
             pass
+
+
+def test_single_plant_parameters_are_drawn_applied_and_round_trip(tmp_path):
+    from slidingmode.scenario import dump_toml
+    from slidingmode.studies.sweep import draw_sample, perturbed_jobs
+
+    d = _short_dict()
+    d["sweep"] = {"plant": {"m2": {"normal": [2.0, 0.1]}, "J1": {"uniform": [4.0, 6.0]}}}
+    sc = scenario_from_dict(d)
+    assert set(sc.sweep) == {"plant.m2", "plant.J1"}
+    v = draw_sample(sc, 5, 0)
+    rng = np.random.default_rng(np.random.SeedSequence(5, spawn_key=(0,)))  # by name: J1, then m2
+    assert v["plant.J1"] == rng.uniform(4.0, 6.0) and v["plant.m2"] == rng.normal(2.0, 0.1)
+    model = perturbed_jobs(sc, v)[0].plant.model
+    assert (model.m2, model.J1, model.m1) == (v["plant.m2"], v["plant.J1"], sc.plant.model.m1)
+    again = scenario_from_dict(tomllib.loads(dump_toml(sc)))
+    assert again.sweep == sc.sweep
+    d["sweep"] = {"plant": {"m3": {"uniform": [1, 2]}}}
+    with pytest.raises(ScenarioError, match="sweep.plant: unknown parameter 'm3'; this plant's: m1, m2"):
+        scenario_from_dict(d)
 
 
 def test_sweep_table_is_validated():

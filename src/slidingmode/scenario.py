@@ -290,7 +290,7 @@ def scenario_from_dict(d: dict, name: str = "scenario") -> Scenario:
         raise ScenarioError(f"figures.controllers must list controller ids of this scenario ({ids}), got {fig_ids!r}")
     from slidingmode.studies.sweep import parse_sweep
 
-    sweep = _wrap("sweep", parse_sweep, d.get("sweep", {}))
+    sweep = _wrap("sweep", parse_sweep, d.get("sweep", {}), plant.model)
     tuning = d.get("tuning", {})
     _check_keys(tuning, "tuning", set(), {"itae", "chattering", "torque", "penalty", "samples"})
     tuning = {k: _wrap(f"tuning.{k}", integer if k == "samples" else nonnegative, f"tuning.{k}", v)
@@ -360,7 +360,10 @@ def scenario_to_dict(sc: Scenario) -> dict:
         "controllers": [],
     }
     if sc.sweep:
-        d["sweep"] = {k: v.to_dict() for k, v in sc.sweep.items()}
+        d["sweep"] = {k: v.to_dict() for k, v in sc.sweep.items() if not k.startswith("plant.")}
+        single = {k.split(".", 1)[1]: v.to_dict() for k, v in sc.sweep.items() if k.startswith("plant.")}
+        if single:
+            d["sweep"]["plant"] = single
     if sc.tuning:
         d["tuning"] = dict(sc.tuning)
     for c in sc.controllers:

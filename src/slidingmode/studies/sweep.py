@@ -4,7 +4,9 @@ The scenario's ``[sweep]`` table declares the distributions (``uniform = [lo, hi
 ``normal = [mean, sd]``) of
 
 - ``plant_scale``: a factor on every true-plant parameter (``TwoLinkArm.scaled``; a robot's
-  ``inertia_scale``);
+  ``inertia_scale``), applied after
+- ``[sweep.plant]``: single true-plant parameters drawn as absolute values (``m1`` ... ``J2`` of
+  the arm; ``payload_mass``, ``inertia_scale`` of a robot);
 - ``q0``, ``qd0``: offsets added to each joint's initial position / velocity (one draw per joint);
 - ``disturbance_scale``: a factor on every disturbance amplitude;
 - ``load_value``: the value the first timed event sets (e.g. the load step's m2);
@@ -68,14 +70,44 @@ class Distribution:
         return {self.kind: [self.a, self.b]}
 
 
-def parse_sweep(t: dict) -> dict[str, Distribution]:
-    """The ``[sweep]`` table: ``{knob: {uniform = [lo, hi]} | {normal = [mean, sd]}}``."""
+def _plant_knobs(model) -> list[str]:
+    """The true-plant parameters a ``[sweep.plant]`` table may draw: the model's numeric fields
+    that :meth:`with_params` accepts (e.g. ``m2`` of the arm, ``payload_mass`` of a robot)."""
+    from dataclasses import fields
+
+    names = []
+    for f in fields(model):
+        v = getattr(model, f.name)
+        if isinstance(v, int | float) and not isinstance(v, bool):
+            try:
+                model.with_params(**{f.name: v})
+            except ParameterError:
+                continue
+            names.append(f.name)
+    return names
+
+
+def parse_sweep(t: dict, model=None) -> dict[str, Distribution]:
+    """The ``[sweep]`` table: ``{knob: {uniform = [lo, hi]} | {normal = [mean, sd]}}``, and a
+    ``[sweep.plant]`` sub-table of distributions of single true-plant parameters of ``model``
+    (absolute values, e.g. ``m2 = {normal = [2.0, 0.2]}``), kept as ``plant.<name>``."""
     if not isinstance(t, dict):
         raise ParameterError(f"sweep must be a table, got {t!r}")
+    t = dict(t)
+    flat = {}
+    plant = t.pop("plant", {})
+    if not isinstance(plant, dict):
+        raise ParameterError(f"sweep.plant must be a table of plant parameters, got {plant!r}")
+    if plant:
+        known = _plant_knobs(model) if model is not None else []
+        for name, spec in plant.items():
+            if name not in known:
+                raise ParameterError(f"sweep.plant: unknown parameter {name!r}; this plant's: {', '.join(known)}")
+            flat[f"plant.{name}"] = spec
     out = {}
-    for name, spec in t.items():
-        if name not in KNOBS:
-            raise ParameterError(f"sweep: unknown key {name!r}; known keys: {', '.join(KNOBS)}")
+    for name, spec in [*t.items(), *flat.items()]:
+        if name not in KNOBS and not name.startswith("plant."):
+            raise ParameterError(f"sweep: unknown key {name!r}; known keys: {', '.join(KNOBS)}, plant")
         if not isinstance(spec, dict) or len(spec) != 1 or next(iter(spec)) not in ("uniform", "normal"):
             raise ParameterError(f"sweep.{name} must be {{uniform = [lo, hi]}} or {{normal = [mean, sd]}}, got {spec!r}")
         kind, vals = next(iter(spec.items()))
@@ -97,6 +129,8 @@ def draw_sample(sc, seed: int, i: int) -> dict:
         if name in sc.sweep:
             d = sc.sweep[name]
             values[name] = d.draw(rng, n) if name in ("q0", "qd0") else float(d.draw(rng))
+    for name in sorted(k for k in sc.sweep if k.startswith("plant.")):  # then single parameters, by name
+        values[name] = float(sc.sweep[name].draw(rng))
     if np.any(np.asarray(sc.options.q_noise) > 0):
         values["noise_seed"] = int(np.random.SeedSequence(seed, spawn_key=(i, 1)).generate_state(1)[0])
     return values
@@ -106,6 +140,12 @@ def perturbed_jobs(sc, values: dict) -> list[Job]:
     """One job per controller of ``sc`` with the sampled ``values`` applied (``noise_seed``, drawn
     when the scenario measures q with noise, seeds that sample's measurement noise)."""
     plant = sc.plant
+    params = {k.split(".", 1)[1]: v for k, v in values.items() if k.startswith("plant.")}
+    if params:
+        try:
+            plant = replace(plant, model=plant.model.with_params(**params))
+        except ParameterError as exc:
+            raise ParameterError(f"sweep.plant drew {params}: {exc}") from None
     if "plant_scale" in values:
         if values["plant_scale"] <= 0:
             raise ParameterError(f"sweep.plant_scale drew {values['plant_scale']!r}; it must stay > 0")
