@@ -108,10 +108,16 @@ def postgres_url():
     import subprocess
     import tempfile
 
-    pytest.importorskip("psycopg2")
+    required = os.environ.get("SLIDINGMODE_REQUIRE_POSTGRES") == "1"
+    try:
+        import psycopg2  # noqa: F401
+    except ImportError:
+        if required:
+            pytest.fail("psycopg2 is not installed (the dev extra has it)")
+        pytest.skip("psycopg2 is not installed")
     bindir = _postgres_bindir()
     if bindir is None:
-        if os.environ.get("SLIDINGMODE_REQUIRE_POSTGRES") == "1":
+        if required:
             pytest.fail("PostgreSQL server binaries not found (initdb, pg_ctl)")
         pytest.skip("PostgreSQL server binaries not found; .ci/run installs them")
     as_user = []
@@ -125,7 +131,9 @@ def postgres_url():
     data = os.path.join(d, "data")
 
     def pg(*cmd):
-        subprocess.run([*as_user, *cmd], check=True, capture_output=True, timeout=120)
+        res = subprocess.run([*as_user, *cmd], capture_output=True, text=True, timeout=120)
+        if res.returncode != 0:
+            raise RuntimeError(f"{' '.join(cmd)} failed ({res.returncode}): {res.stderr or res.stdout}")
 
     try:
         pg(str(bindir / "initdb"), "-D", data, "-U", "postgres", "--auth=trust", "--no-sync")

@@ -71,3 +71,11 @@ def test_small_ranking_study_runs_and_resumes(tmp_path):
     b = run_ranking(tmp_path, **kw)  # everything is on disk: nothing is recomputed, the table is the same
     assert b["paths"]["csv"].read_bytes() == a["paths"]["csv"].read_bytes()
     assert b["seconds"] < a["seconds"]
+
+
+def test_diverged_runs_rank_after_all_others_and_by_mean_among_themselves(rng):
+    runs = _runs(rng)
+    for cid in ("b", "c"):  # both diverge once; b has the larger mean, c the smaller
+        runs.loc[(runs.controller == cid) & (runs["sample"] == 0), "diverged"] = True
+    t = rank_table(runs, "x").set_index(["metric", "controller"])["rank"]
+    assert (t.loc["iae_1", "a"], t.loc["iae_1", "c"], t.loc["iae_1", "b"]) == (1, 2, 3)

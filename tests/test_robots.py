@@ -194,3 +194,20 @@ def test_panda_on_mujoco_matches_our_sampled_loop():
     assert sc.plant.events[0].time < 6.0  # the payload lands inside the run
     np.testing.assert_allclose(metrics.iae(m), metrics.iae(a), rtol=3e-2)
     assert np.abs(m.q - a.q).max() < 5e-4
+
+
+def test_crba_keeps_the_rotational_inertia_of_a_massless_link():
+    """A link with inertia but no mass (a frame carrying a rotor, say): the CRBA route must agree
+    with the ABA route and with Pinocchio."""
+    from dataclasses import replace
+
+    _, chain = MODELS["ur5"]
+    links = list(chain.links)
+    links[-1] = replace(links[-1], mass=0.0, inertia=(0.02, 0.0, 0.0, 0.0, 0.03, 0.0, 0.0, 0.0, 0.04))
+    massless = replace(chain, links=tuple(links))
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        q, qd, tau = rng.uniform(-np.pi, np.pi, 6), rng.uniform(-3, 3, 6), rng.uniform(-20, 20, 6)
+        a = massless.with_params(forward_algorithm="aba").forward(q, qd, tau)
+        c = massless.with_params(forward_algorithm="crba").forward(q, qd, tau)
+        assert _rel(c, a) < 1e-12

@@ -57,13 +57,19 @@ def test_sweep_on_a_real_dask_cluster_equals_the_serial_run(short, tmp_path, das
     from distributed import Client
 
     sc = load_scenario(short)
+
+    def executed():
+        with Client(dask_scheduler) as client:
+            return client.run(lambda dask_worker: dask_worker.state.executed_count)
+
     a = run_sweep(sc, 4, 3, tmp_path / "serial", workers=1, chunk=2, figures=False)
+    before = executed()
     b = run_sweep(sc, 4, 3, tmp_path / "remote", chunk=2, figures=False, scheduler=dask_scheduler)
+    after = executed()
     for key in ("runs", "summary", "envelopes"):
         assert a[key].read_bytes() == b[key].read_bytes(), key
-    with Client(dask_scheduler) as client:  # the work was done by both remote workers
-        executed = client.run(lambda dask_worker: dask_worker.state.executed_count)
-    assert len(executed) == 2 and sum(executed.values()) >= 4
+    assert sum(after[w] - before[w] for w in after) == 4  # the 4 samples ran on the remote workers
+    assert len(after) == 2
 
 
 def test_pool_arguments_are_checked_and_an_unreachable_scheduler_is_a_clear_error():

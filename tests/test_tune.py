@@ -102,13 +102,16 @@ def _tune_cmd(path, out, *extra, trials="8"):
 
 
 def _told(db):
+    """Completed trials in the study file; 0 while the file or its tables do not exist yet."""
     if not db.exists():
         return 0
     try:
-        with sqlite3.connect(f"file:{db}?mode=ro", uri=True, timeout=0.1) as con:
+        with sqlite3.connect(db, timeout=5) as con:
             return con.execute("select count(*) from trials where state = 'COMPLETE'").fetchone()[0]
-    except sqlite3.Error:
-        return 0
+    except sqlite3.OperationalError as exc:
+        if "no such table" in str(exc):
+            return 0
+        raise
 
 
 def test_killed_tuning_resumes_to_the_same_files(tmp_path):
@@ -174,6 +177,9 @@ def test_two_tune_processes_share_one_study_on_postgresql(tmp_path, postgres_url
     for out in ("a", "b"):
         for name in ("trials.csv", "best.toml"):
             assert (tmp_path / out / name).read_bytes() == (tmp_path / "single" / name).read_bytes(), (out, name)
-    workers = {t.user_attrs["worker"] for t in optuna.load_study(study_name="shared-ctc_pd", storage=postgres_url).trials
-               if t.state == optuna.trial.TrialState.COMPLETE}
-    assert len(workers) == 2, "both processes should have evaluated trials"
+    done = [t for t in optuna.load_study(study_name="shared-ctc_pd", storage=postgres_url).trials
+            if t.state == optuna.trial.TrialState.COMPLETE]
+    assert len({t.user_attrs["worker"] for t in done}) == 2, "both processes should have evaluated trials"
+    # a claim is a read then a write, so two processes can rarely both take a trial; they check
+    # and the later claim yields, so (almost) every trial is evaluated once
+    assert len(done) - len({t.user_attrs["index"] for t in done}) <= 1

@@ -183,8 +183,6 @@ def chain_mass_matrix(p, n, R, P, M):
         op = oc - JOINT_SIZE
         m2, m1 = cp[oc + 15], cp[op + 15]
         mt = m1 + m2
-        if m2 <= 0.0:
-            continue
         c2 = np.empty(3)
         for r in range(3):  # the child's centre of mass in the parent frame
             c2[r] = R[i, 3 * r] * cp[oc + 16] + R[i, 3 * r + 1] * cp[oc + 17] + R[i, 3 * r + 2] * cp[oc + 18] + P[i, r]
@@ -192,8 +190,8 @@ def chain_mass_matrix(p, n, R, P, M):
                 Ic[r, c] = cp[oc + 19 + 3 * r + c]
         _rotate3(R, i, Ic, Ip, False)
         ct = np.empty(3)
-        for r in range(3):
-            ct[r] = (m1 * cp[op + 16 + r] + m2 * c2[r]) / mt
+        for r in range(3):  # a massless composite keeps the parent's centre (its rotational inertia still adds)
+            ct[r] = (m1 * cp[op + 16 + r] + m2 * c2[r]) / mt if mt > 0.0 else cp[op + 16 + r]
         d1 = np.empty(3)
         d2 = np.empty(3)
         for r in range(3):

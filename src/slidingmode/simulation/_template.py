@@ -100,7 +100,7 @@ def _keep_alive(owners):
     return len(owners)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)  # touches no Python object: other threads (a study's heartbeats) run meanwhile
 def run(x0, t0, dt, nsteps, method, ctrl_every, log_every, P_true, event_steps,
         p_nom, p_fr, p_dist, p_ref, p_ctrl, p_obs, max_abs,
         L_t, L_x, L_ref, L_tau, L_s, L_gh, L_gamma, L_qdd, diag, knobs):

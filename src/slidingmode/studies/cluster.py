@@ -53,32 +53,46 @@ class TaskPool:
         return self.scheduler is None and self.workers == 1
 
     def __enter__(self) -> TaskPool:
-        self._depth += 1
-        if self.in_process or self._depth > 1:
+        if self.in_process or self._depth > 0:
+            self._depth += 1
             return self
         distributed = _dask()
-        if self.scheduler is not None:
-            try:
-                self._client = distributed.Client(self.scheduler, timeout=f"{self.timeout}s")
-            except OSError as exc:
-                self._depth -= 1
-                raise ParameterError(f"scheduler: cannot reach a Dask scheduler at {self.scheduler!r}: {exc}") from None
-        else:
-            self._cluster = distributed.LocalCluster(n_workers=self.workers, threads_per_worker=1, processes=True,
-                                                     dashboard_address=None, silence_logs=logging.ERROR,
-                                                     scheduler_kwargs={"dashboard_address": "127.0.0.1:0"})
-            self._client = distributed.Client(self._cluster)
+        try:
+            if self.scheduler is not None:
+                try:
+                    self._client = distributed.Client(self.scheduler, timeout=f"{self.timeout}s")
+                except OSError as exc:
+                    raise ParameterError(f"scheduler: cannot reach a Dask scheduler at {self.scheduler!r}: "
+                                         f"{exc}") from None
+                try:  # a cluster without workers would wait forever
+                    self._client.wait_for_workers(1, timeout=self.timeout)
+                except TimeoutError:
+                    raise ParameterError(f"scheduler: the Dask cluster at {self.scheduler!r} has no workers "
+                                         f"(waited {self.timeout:g} s); start some with `dask worker "
+                                         f"{self.scheduler}`") from None
+            else:
+                self._cluster = distributed.LocalCluster(n_workers=self.workers, threads_per_worker=1,
+                                                         processes=True, dashboard_address=None,
+                                                         silence_logs=logging.ERROR,
+                                                         scheduler_kwargs={"dashboard_address": "127.0.0.1:0"})
+                self._client = distributed.Client(self._cluster)
+        except BaseException:
+            self._close()
+            raise
+        self._depth = 1
         return self
 
-    def __exit__(self, *exc) -> None:
-        self._depth -= 1
-        if self._depth > 0:
-            return
+    def _close(self) -> None:
         if self._client is not None:
             self._client.close()
         if self._cluster is not None:
             self._cluster.close()
         self._client = self._cluster = None
+
+    def __exit__(self, *exc) -> None:
+        self._depth = max(self._depth - 1, 0)
+        if self._depth == 0:
+            self._close()
 
     @property
     def capacity(self) -> int:

@@ -78,8 +78,11 @@ def rank_table(runs, condition: str):
             rows.append({"condition": condition, "controller": cid, "metric": m, "mean": mean, "ci95": half,
                          "n": len(ok), "diverged": int(g["diverged"].sum())})
     df = pd.DataFrame(rows)
-    key = df["diverged"].gt(0).astype(float) * 1e300 + df["mean"].fillna(np.inf)
-    df["rank"] = key.groupby(df["metric"]).rank(method="min").astype(int)
+    df["rank"] = 0
+    for _, g in df.groupby("metric"):  # lexicographic: (has a diverged run, mean)
+        order = sorted(g.index, key=lambda i: (df.at[i, "diverged"] > 0, np.nan_to_num(df.at[i, "mean"], nan=np.inf)))
+        for r, i in enumerate(order, 1):
+            df.at[i, "rank"] = r
     return df
 
 
@@ -168,6 +171,12 @@ def _fmt(mean: float, half: float) -> str:
     return f"{mean:.4g} ± {half:.2g}" if math.isfinite(mean) else "-"
 
 
+def _pair_text(metric: str, rival: str, p: dict, n_samples: int) -> str:
+    where = "" if p["n"] == n_samples else f", on the {p['n']} samples both finished"
+    return (f"{metric} vs {rival}: {p['mean']:+.3g} ± {p['ci95']:.2g} ({100 * p.get('rel', math.nan):+.0f} %, "
+            f"{p['verdict']}{where})")
+
+
 def report(tables, claims: dict, tuned: dict, runs: dict, info: dict) -> str:
     scored = f"{info['tune_samples']} Monte Carlo samples" if info["tune_samples"] else "the scenario's run"
     lines = [f"# {info['name']}-ranking: the paper's ranking under equal tuning, uncertainty and realistic control",
@@ -191,6 +200,7 @@ def report(tables, claims: dict, tuned: dict, runs: dict, info: dict) -> str:
         higher = ", ".join(f"{m} vs {r}" for r, m in cl["higher"]) or "-"
         lines.append(f"| {c} | {g} | **{cl['status']}** | {cl['lower']} of {len(cl['pairs'])} | {higher} |")
     lines.append("")
+    n_samples = info["samples"]
     for c in dict.fromkeys(c for c, _ in claims):
         lines += [f"## {c}: {CONDITIONS[c][0]}", "", "| controller | " + " | ".join(METRICS) + " | diverged |",
                   "|---" * (len(METRICS) + 2) + "|"]
@@ -201,11 +211,11 @@ def report(tables, claims: dict, tuned: dict, runs: dict, info: dict) -> str:
             cells = [f"{_fmt(r.loc[m, 'mean'], r.loc[m, 'ci95'])} (#{r.loc[m, 'rank']})" for m in METRICS]
             lines.append(f"| {cid} | " + " | ".join(cells) + f" | {r['diverged'].iloc[0]} |")
         best = {m: t[(t["metric"] == m) & (t["rank"] == 1)]["controller"].tolist() for m in METRICS}
-        lines += ["", "Lowest mean: " + "; ".join(f"{m} {', '.join(v)}" for m, v in best.items()) + ".", ""]
+        lines += ["", "Rank 1 (lowest mean among the laws without a diverged run): "
+                  + "; ".join(f"{m} {', '.join(v)}" for m, v in best.items()) + ".", ""]
         for g in GAINS:
             lines += [f"RNFTSMC minus rival, {g} gains (paired): " + "; ".join(
-                f"{m} vs {r}: {p['mean']:+.3g} ± {p['ci95']:.2g} ({100 * p.get('rel', math.nan):+.0f} %, "
-                f"{p['verdict']})" for (r, m), p in claims[(c, g)]["pairs"].items()) + ".", ""]
+                _pair_text(m, r, p, n_samples) for (r, m), p in claims[(c, g)]["pairs"].items()) + ".", ""]
     lines += ["## Verdict", ""]
     for g in GAINS:
         held = [c for (c, gg), cl in claims.items() if gg == g and cl["status"] == "holds"]
@@ -216,7 +226,8 @@ def report(tables, claims: dict, tuned: dict, runs: dict, info: dict) -> str:
     for c in dict.fromkeys(c for c, _ in claims):
         t = tables[(tables["condition"] == c) & ~tables["controller"].str.endswith("_paper")]
         ours = t[t["controller"] == "rnftsmc"].set_index("metric")["mean"]
-        beaten = {m: t[(t["metric"] == m) & (t["mean"] < ours[m])]["controller"].tolist() for m in METRICS}
+        beaten = {m: t[(t["metric"] == m) & (t["mean"] < ours[m]) & (t["diverged"] == 0)]["controller"].tolist()
+                  for m in METRICS}  # a law with a diverged run does not count as beating RNFTSMC
         text = "; ".join(f"{m} by {', '.join(v)}" for m, v in beaten.items() if v)
         lines.append(f"- {c}, among all tuned controllers: RNFTSMC has the lowest mean on "
                      f"{', '.join(m for m, v in beaten.items() if not v) or 'no metric'}"

@@ -25,6 +25,7 @@ trial.
 from __future__ import annotations
 
 import functools
+import hashlib
 import math
 import os
 import socket
@@ -126,7 +127,8 @@ def evaluate(jobs: list, w: dict) -> dict:
         except SimulationDivergedError:
             values.append(w["penalty"])
             diverged += 1
-    return {"value": float(np.mean(values)), "diverged": diverged}
+    value = float(np.mean(values))
+    return {"value": value if math.isfinite(value) else w["penalty"], "diverged": diverged}
 
 
 def _slot_seed(seed: int, index: int) -> int:
@@ -151,7 +153,10 @@ def propose(optuna, history: list, spec, n: int, seed: int, k: int) -> dict:
 def _heartbeats(storage, alive: set, stop) -> None:
     while not stop.wait(HEARTBEAT):
         for trial_id in list(alive):
-            storage.record_heartbeat(trial_id)
+            try:
+                storage.record_heartbeat(trial_id)
+            except Exception:  # a passing database error: the next beat retries (GRACE allows several misses)
+                pass
 
 
 def _quiet_optuna(fn):
@@ -208,10 +213,15 @@ def run_tune(sc, cid: str, trials: int, out: str | Path, storage: str | None = N
             study = optuna.create_study(study_name=name, storage=db, load_if_exists=True, direction="minimize")
             break
         except Exception as exc:  # an unreachable database, a missing driver: say which storage
-            if attempt == 3 or "IntegrityError" not in type(exc).__name__ + repr(exc):
+            racing = "IntegrityError" in type(exc).__name__ or "already exists" in str(exc)
+            if attempt == 3 or not racing:
                 raise ParameterError(f"storage {storage!r}: {type(exc).__name__}: {exc}") from None
             time.sleep(0.5 * (attempt + 1))
-    protocol = {"seed": seed, "batch": batch, "samples": samples, "weights": {k: w[k] for k in sorted(w)}}
+    from slidingmode.scenario import dump_toml
+
+    setup = hashlib.sha256(repr((dump_toml(sc), cid, SPACES.get(spec.controller.law))).encode()).hexdigest()[:16]
+    protocol = {"seed": seed, "batch": batch, "samples": samples, "weights": {k: w[k] for k in sorted(w)},
+                "scenario_and_space": setup}
     stored = study.user_attrs.get("protocol")
     if stored is None:
         study.set_user_attr("protocol", protocol)
@@ -262,14 +272,25 @@ def run_tune(sc, cid: str, trials: int, out: str | Path, storage: str | None = N
                         alive.add(trial._trial_id)
                         trial.set_user_attr("worker", worker)  # who evaluates it
                         trial.set_user_attr("index", k)  # the claim
+                        rivals = [t.number for t in study.get_trials(deepcopy=False, states=(Running, Complete))
+                                  if t.user_attrs.get("index") == k and t.number != trial.number]
+                        if rivals and min(rivals) < trial.number:  # another process claimed k first: leave it
+                            alive.discard(trial._trial_id)
+                            study.tell(trial, state=optuna.trial.TrialState.FAIL, skip_if_finished=True)
+                            continue
                         todo.append((trial, suggest_table(trial, spec, n)))
+                    if not todo:
+                        continue
                     jobs = [objective_jobs(sc, cid, table, samples, seed) for _, table in todo]
                     compile_missing(jobs[0][:1], 1)
                     for k, res in pool.run(evaluate, [(j, w) for j in jobs]):
                         trial = todo[k][0]
-                        trial.set_user_attr("diverged_runs", res["diverged"])
-                        study.tell(trial, res["value"])
                         alive.discard(trial._trial_id)
+                        try:  # another process may have failed it as stale meanwhile: then its result is dropped
+                            trial.set_user_attr("diverged_runs", res["diverged"])
+                            study.tell(trial, res["value"], skip_if_finished=True)
+                        except optuna.exceptions.UpdateFinishedTrialError:
+                            pass
                         advance(1)
     finally:
         stop.set()
