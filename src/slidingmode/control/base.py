@@ -18,7 +18,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from slidingmode._validate import ParameterError
+from slidingmode._validate import ParameterError, all_positive, joint_vector
 from slidingmode.control.switching import SwitchingFunction
 
 
@@ -48,6 +48,15 @@ class ControlLaw:
 
     # Each law also has ``KEYS`` (its TOML gain keys: required, optional), ``table()`` (its gains
     # as a flat TOML table) and ``from_table(t, n)`` (the inverse, validating every value).
+
+
+def set_positive_gains(law, n: int, *names: str) -> None:
+    """Coerce each named gain of the frozen ``law`` to ``n`` per-joint values (a scalar
+    broadcasts), then check them all ``> 0``; the errors name the gain."""
+    for name in names:
+        object.__setattr__(law, name, joint_vector(name, getattr(law, name), n))
+    for name in names:
+        all_positive(name, getattr(law, name))
 
 
 def check_switching(switching) -> None:

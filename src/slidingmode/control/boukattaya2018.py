@@ -24,7 +24,7 @@ import numpy as np
 from numba import njit
 
 from slidingmode._validate import ParameterError, all_positive, joint_vector
-from slidingmode.control.base import ControlLaw, as_array, check_switching
+from slidingmode.control.base import ControlLaw, as_array, check_switching, set_positive_gains
 from slidingmode.control.nftsmc import NFTSManifold, nftsm_all
 from slidingmode.control.switching import Sign, SwitchingFunction, switch, switching_from_table
 from slidingmode.control.yang2011 import state_regressor
@@ -98,9 +98,7 @@ class Boukattaya2018(ControlLaw):
     KEYS = ({"K1", "K2", "alpha", "beta", "K"}, {"mu", "variant", "switching"})
 
     def __post_init__(self):
-        n = self.manifold.n_joints
-        object.__setattr__(self, "K", joint_vector("K", self.K, n))
-        all_positive("K", self.K)
+        set_positive_gains(self, self.manifold.n_joints, "K")
         mu = joint_vector("mu", self.mu, 3)
         all_positive("mu", mu)
         object.__setattr__(self, "mu", mu)

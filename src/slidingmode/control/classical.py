@@ -12,8 +12,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
-from slidingmode._validate import all_positive, joint_vector
-from slidingmode.control.base import ControlLaw, as_array, check_switching
+from slidingmode._validate import joint_vector
+from slidingmode.control.base import ControlLaw, as_array, check_switching, set_positive_gains
 from slidingmode.control.switching import Sign, SwitchingFunction, switch, switching_from_table
 from slidingmode.linalg import finish_torque
 
@@ -62,10 +62,7 @@ class ComputedTorquePD(ControlLaw):
 
     def __post_init__(self):
         n = len(joint_vector("Kp", self.Kp))
-        object.__setattr__(self, "Kp", joint_vector("Kp", self.Kp, n))
-        object.__setattr__(self, "Kd", joint_vector("Kd", self.Kd, n))
-        all_positive("Kp", self.Kp)
-        all_positive("Kd", self.Kd)
+        set_positive_gains(self, n, "Kp", "Kd")
 
     @property
     def n_joints(self) -> int:
@@ -99,10 +96,7 @@ class ClassicalSMC(ControlLaw):
     KEYS = ({"Lambda", "K", "H"}, {"switching"})
 
     def __post_init__(self):
-        n = len(joint_vector("Lambda", self.Lambda))
-        for name in ("Lambda", "K", "H"):
-            object.__setattr__(self, name, joint_vector(name, getattr(self, name), n))
-            all_positive(name, getattr(self, name))
+        set_positive_gains(self, len(joint_vector("Lambda", self.Lambda)), "Lambda", "K", "H")
         check_switching(self.switching)
 
     @property

@@ -18,7 +18,7 @@ import numpy as np
 from numba import njit
 
 from slidingmode._validate import ParameterError, all_in_open, all_positive, joint_vector
-from slidingmode.control.base import ControlLaw, as_array, check_switching
+from slidingmode.control.base import ControlLaw, as_array, check_switching, set_positive_gains
 from slidingmode.control.switching import (
     RobustSat,
     Sign,
@@ -152,11 +152,7 @@ class NFTSMC(ControlLaw):
     KEYS = ({"K1", "K2", "alpha", "beta", "K", "H"}, {"switching"})
 
     def __post_init__(self):
-        n = self.manifold.n_joints
-        object.__setattr__(self, "K", joint_vector("K", self.K, n))
-        object.__setattr__(self, "H", joint_vector("H", self.H, n))
-        all_positive("K", self.K)
-        all_positive("H", self.H)
+        set_positive_gains(self, self.manifold.n_joints, "K", "H")
         check_switching(self.switching)
 
     @classmethod

@@ -19,8 +19,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
-from slidingmode._validate import all_in_open, all_positive, joint_vector, positive
-from slidingmode.control.base import ControlLaw, as_array, check_switching
+from slidingmode._validate import all_in_open, joint_vector, positive
+from slidingmode.control.base import ControlLaw, as_array, check_switching, set_positive_gains
 from slidingmode.control.switching import Sign, SwitchingFunction, powabs, sgn, switch, switching_from_table
 from slidingmode.linalg import finish_torque
 
@@ -73,12 +73,9 @@ class TSMC(ControlLaw):
 
     def __post_init__(self):
         n = len(joint_vector("K3", self.K3))
-        for name in ("K3", "beta1", "K", "H"):
-            object.__setattr__(self, name, joint_vector(name, getattr(self, name), n))
-        all_positive("K3", self.K3)
+        set_positive_gains(self, n, "K3", "K", "H")
+        object.__setattr__(self, "beta1", joint_vector("beta1", self.beta1, n))
         all_in_open("beta1", self.beta1, 0.5, 1.0, "1/2 < beta1 < 1")
-        all_positive("K", self.K)
-        all_positive("H", self.H)
         object.__setattr__(self, "e_floor", positive("e_floor", self.e_floor))
         check_switching(self.switching)
 

@@ -20,8 +20,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
-from slidingmode._validate import ParameterError, all_positive, joint_vector, nonnegative
-from slidingmode.control.base import ControlLaw, as_array, check_switching
+from slidingmode._validate import ParameterError, joint_vector, nonnegative
+from slidingmode.control.base import ControlLaw, as_array, check_switching, set_positive_gains
 from slidingmode.control.nftsmc import NFTSManifold, nftsm_all
 from slidingmode.control.switching import Fraction, SwitchingFunction, switch, switching_from_table
 from slidingmode.linalg import finish_torque, sym_eigmin
@@ -75,11 +75,7 @@ class Yang2011(ControlLaw):
     KEYS = ({"K1", "K2", "alpha", "beta", "K", "eta"}, {"b", "switching"})
 
     def __post_init__(self):
-        n = self.manifold.n_joints
-        object.__setattr__(self, "K", joint_vector("K", self.K, n))
-        object.__setattr__(self, "eta", joint_vector("eta", self.eta, n))
-        all_positive("K", self.K)
-        all_positive("eta", self.eta)
+        set_positive_gains(self, self.manifold.n_joints, "K", "eta")
         b = joint_vector("b", self.b)
         if len(b) != 3:
             raise ParameterError(f"b must be (b0, b1, b2), three entries, got {self.b!r}")
