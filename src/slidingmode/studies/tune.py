@@ -198,7 +198,7 @@ def run_tune(sc, cid: str, trials: int, out: str | Path, storage: str | None = N
     n = sc.nominal.n_joints
     w = tuning_weights(sc)
     samples = integer("samples", int(w.get("samples", 0)) if samples is None else samples)
-    objective_jobs(sc, cid, spec.controller.table(), samples, seed)  # checks the setup before any work
+    setup_jobs = objective_jobs(sc, cid, spec.controller.table(), samples, seed)  # checks the setup before any work
     pool = pool or TaskPool(workers, scheduler)  # a pool passed in (a study's) overrides workers/scheduler
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -245,6 +245,7 @@ def run_tune(sc, cid: str, trials: int, out: str | Path, storage: str | None = N
     stop = threading.Event()
     beat = threading.Thread(target=_heartbeats, args=(db, alive, stop), daemon=True)
     beat.start()
+    compile_missing(setup_jobs[:1], 1)  # gains are run-time parameters: every trial runs this loop
     try:
         with pool, progress_bar(trials, f"tune {cid}", progress) as advance:
             advance(sum(i in known and known[i].state == Complete for i in range(trials)))
@@ -282,7 +283,6 @@ def run_tune(sc, cid: str, trials: int, out: str | Path, storage: str | None = N
                     if not todo:
                         continue
                     jobs = [objective_jobs(sc, cid, table, samples, seed) for _, table in todo]
-                    compile_missing(jobs[0][:1], 1)
                     for k, res in pool.run(evaluate, [(j, w) for j in jobs]):
                         trial = todo[k][0]
                         alive.discard(trial._trial_id)
