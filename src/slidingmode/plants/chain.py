@@ -178,22 +178,19 @@ def chain_mass_matrix(p, n, R, P, M):
     cp = p.copy()
     Ic = np.empty((3, 3))
     Ip = np.empty((3, 3))
+    c2, ct, d1, d2 = np.empty(3), np.empty(3), np.empty(3), np.empty(3)
     for i in range(n - 1, 0, -1):  # composite of link i and its descendants, into link i - 1
         oc = HEADER + JOINT_SIZE * i
         op = oc - JOINT_SIZE
         m2, m1 = cp[oc + 15], cp[op + 15]
         mt = m1 + m2
-        c2 = np.empty(3)
         for r in range(3):  # the child's centre of mass in the parent frame
             c2[r] = R[i, 3 * r] * cp[oc + 16] + R[i, 3 * r + 1] * cp[oc + 17] + R[i, 3 * r + 2] * cp[oc + 18] + P[i, r]
             for c in range(3):
                 Ic[r, c] = cp[oc + 19 + 3 * r + c]
         _rotate3(R, i, Ic, Ip, False)
-        ct = np.empty(3)
         for r in range(3):  # a massless composite keeps the parent's centre (its rotational inertia still adds)
             ct[r] = (m1 * cp[op + 16 + r] + m2 * c2[r]) / mt if mt > 0.0 else cp[op + 16 + r]
-        d1 = np.empty(3)
-        d2 = np.empty(3)
         for r in range(3):
             d1[r] = cp[op + 16 + r] - ct[r]
             d2[r] = c2[r] - ct[r]
@@ -254,14 +251,12 @@ def _inertia6(p, o, out):
 
 
 @njit(forceinline=True)
-def _inertia_to_parent(R, P, i, Ia, out, B3, T3):
+def _inertia_to_parent(R, P, i, Ia, out, S3):
     """``out += X^T Ia X`` for a symmetric 6x6 ``Ia`` of joint i's frame (an articulated
     inertia): blocks rotated, ``R A R^T``, then moved to the parent origin ``p``:
     ``A' = A + [p]x B^T - B [p]x - [p]x C [p]x``, ``B' = B + [p]x C``, ``C' = C``."""
     px, py, pz = P[i, 0], P[i, 1], P[i, 2]
-    A = np.empty((3, 3))
-    B = np.empty((3, 3))
-    C = np.empty((3, 3))
+    A, B, C, B3, T3 = S3[0], S3[1], S3[2], S3[3], S3[4]  # 3x3 scratch
     for r in range(3):
         for k in range(3):
             T3[r, k] = Ia[r, k]
@@ -341,8 +336,7 @@ def chain_forward(q, qd, taud, fr, p, M, h, qdd):
         PA[i, 5] = w0 * hf1 - w1 * hf0
     Ia = np.empty((6, 6))
     pa = np.empty(6)
-    B3 = np.empty((3, 3))
-    T3 = np.empty((3, 3))
+    S3 = np.empty((5, 3, 3))
     for i in range(n - 1, -1, -1):  # articulated inertias and bias forces, leaf to root
         o = HEADER + JOINT_SIZE * i
         ax, ay, az = p[o + 12], p[o + 13], p[o + 14]
@@ -359,7 +353,7 @@ def chain_forward(q, qd, taud, fr, p, M, h, qdd):
                 for k in range(6):
                     acc += Ia[r, k] * C[i, k]
                 pa[r] = acc
-            _inertia_to_parent(R, P, i, Ia, IA[i - 1], B3, T3)
+            _inertia_to_parent(R, P, i, Ia, IA[i - 1], S3)
             g = _force_to_parent(R, P, i, pa[0], pa[1], pa[2], pa[3], pa[4], pa[5])
             for r in range(6):
                 PA[i - 1, r] += g[r]
