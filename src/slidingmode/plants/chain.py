@@ -383,8 +383,9 @@ def chain_mass_matrices(Q, p, out):
 @njit
 def chain_forward_crba(q, qd, taud, fr, p, M, h, qdd):
     """Forward dynamics as :func:`chain_forward` computes it, by another route: ``M`` (CRBA) and
-    ``h`` (RNEA), then a Cholesky solve of ``M qdd = taud - h - fr``, O(n^3) but with smaller
-    constants than ABA for short chains. ``h`` is overwritten with the right-hand side."""
+    ``h`` (RNEA), then a Cholesky solve of ``M qdd = taud - h - fr``, O(n^3), as fast as ABA
+    at 6-7 joints within measurement noise (``benchmarks/bench_chain.py``). ``h`` is overwritten
+    with the right-hand side."""
     chain_dynamics(q, qd, p, M, h)
     for i in range(q.shape[0]):
         h[i] = taud[i] - h[i] - fr[i]
