@@ -43,3 +43,36 @@ def test_bench_json_fields():
     assert b["steps"] == 200_000 and b["sim_seconds"] == 20.0 and b["controller"] == "rnftsmc"
     assert 0 < b["seconds_min"] <= b["seconds_median"]
     assert b["realtime_factor"] == pytest.approx(20.0 / b["seconds_min"])
+
+
+def test_shared_loop_gives_each_controller_its_own_loops_result(sun2022, sun2022_run):
+    """run_scenario runs every controller in one loop that holds all their laws (sized for the
+    largest controller state): each result must be bit-identical to the controller's own loop,
+    over the load step, including an adaptive law's padded internal states."""
+    from dataclasses import replace
+
+    from slidingmode.simulation import Loop
+    from slidingmode.simulation.batch import shared_loops
+
+    jobs = [Job(sun2022.plant, sun2022.nominal, s.controller, sun2022.reference, sun2022.q0, sun2022.qd0,
+                sun2022.horizon, s.observer, sun2022.options) for s in sun2022.controllers]
+    loops = shared_loops(jobs)
+    assert len({id(lp) for lp in loops}) == 1 and len(loops[0].laws) == 6  # 8 controllers, 6 distinct laws
+    assert loops[0].sizes == (2, 2, 6, 6)
+    for spec, job in zip(sun2022.controllers, jobs, strict=True):
+        own = job.run()
+        shared = sun2022_run.results[spec.id]
+        for name in ("q", "qd", "qdd", "tau", "s", "gamma_hat", "gamma", "z", "xc"):
+            assert np.array_equal(getattr(own, name), getattr(shared, name), equal_nan=True), (spec.id, name)
+    assert sun2022_run.results["boukattaya2018"].xc.shape[1] == 6 and sun2022_run.results["rnftsmc"].xc.shape[1] == 0
+    # the law order is canonical: the same loop whatever the job order
+    assert Loop.union([j.own_loop() for j in reversed(jobs)]) == Loop.union([j.own_loop() for j in jobs])
+    # a loop must hold the run's components
+    ctc = sun2022.controller("ctc_pd")
+    only_rn = jobs[0].own_loop()
+    with pytest.raises(ValueError, match="loop does not hold this run's components"):
+        replace(jobs[0], controller=ctc.controller, observer=ctc.observer).run(only_rn)
+    other_plant = replace(jobs[0], plant=replace(sun2022.plant, friction=None)).own_loop()
+    assert other_plant.merge_key() == only_rn.merge_key()  # zero friction is the same kernel
+    with pytest.raises(ValueError, match="differ in the control law alone"):
+        Loop.union([only_rn, replace(only_rn, sizes=(2, 0, 0, 2))])

@@ -1,14 +1,16 @@
 """Source template of the compiled closed loop; :mod:`slidingmode.simulation.compose` fills in
-the component imports and sizes and writes the result as a module numba can cache.
+the component imports, the law dispatch and the sizes and writes the result as a module numba
+can cache.
 
 Speed rules (measured, see ``shared/specs/engine.md`` and ``benchmarks/``): the hot path creates
 no array views and passes no reference-counted arrays (buffers are borrowed views of fixed
 shape, see ``_borrow``); components are ``forceinline=True``, so LLVM (not numba's IR inliner,
-which copies and re-types every inlined body and made a cold compile take 25 s) merges them
-into the stage evaluation ``_eval``, which has a single call site: the first RK stage of a step
-is at (t_k, x_k), so it also serves the log and the sampled control's instants (no extra
-evaluation per logged step; one inlined copy instead of three, though LLVM's compile time barely
-changed: 10.8 against 11.2 s cold).
+which copies and re-types every inlined body: with it on every component a cold compile took
+83 s instead of 19 s) merges them into the stage evaluation ``_eval``. ``_eval`` itself, and the
+law dispatch, are inlined at numba's IR level: each has a single call site and a body of calls,
+so this copies little and spares compiling and optimizing them as functions of their own (about
+10 % of a cold compile). The first RK stage of a step is at (t_k, x_k), so it also serves the
+log and the sampled control's instants (no extra evaluation per logged step).
 """
 
 HEADER = '''\
@@ -33,7 +35,7 @@ NCB = max(NC, 1)
 
 BODY = '''
 
-def _eval_py(t, x, compute_ctrl, use_held, held, p_true, p_nom, p_fr, p_dist, p_ref, p_ctrl, p_obs, bufs, M, M0,
+def _eval_py(law, t, x, compute_ctrl, use_held, held, p_true, p_nom, p_fr, p_dist, p_ref, p_ctrl, p_obs, bufs, M, M0,
              tau, diag, dx):
     """One evaluation of the closed loop at (t, x): control (if ``compute_ctrl``), observer,
     true-plant acceleration under the control's torque or, with ``use_held``, the held one;
@@ -58,7 +60,7 @@ def _eval_py(t, x, compute_ctrl, use_held, held, p_true, p_nom, p_fr, p_dist, p_
             tlast[0] = t
         nominal_dynamics(q, qd, p_nom, M0, h0)
         observer_output(q, qd, z, p_obs, gh)
-        control_law(t, q, qd, qr, qdr, qddr, M0, h0, gh, xc, p_ctrl, tau, s, dxc, diag, wl)
+        control_law(law, t, q, qd, qr, qdr, qddr, M0, h0, gh, xc, p_ctrl, tau, s, dxc, diag, wl)
         for i in range(N):  # actuator saturation (infinite limits: off)
             tau[i] = min(max(tau[i], -tlim[i]), tlim[i])
             tauc[i] = tau[i]
@@ -91,7 +93,7 @@ def _eval_py(t, x, compute_ctrl, use_held, held, p_true, p_nom, p_fr, p_dist, p_
             dx[2 * N + NZ + i] = dxc[i]
 
 
-_eval = njit(forceinline=True, cache=True)(_eval_py)
+_eval = njit(inline='always')(_eval_py)
 
 
 @njit(cache=True)
@@ -103,13 +105,14 @@ def _keep_alive(owners):
 @njit(cache=True, nogil=True)  # touches no Python object: other threads (a study's heartbeats) run meanwhile
 def run(x0, t0, dt, nsteps, method, ctrl_every, log_every, P_true, event_steps,
         p_nom, p_fr, p_dist, p_ref, p_ctrl, p_obs, max_abs,
-        L_t, L_x, L_ref, L_tau, L_s, L_gh, L_gamma, L_qdd, diag, knobs):
+        L_t, L_x, L_ref, L_tau, L_s, L_gh, L_gamma, L_qdd, diag, knobs, law):
     """Integrate the closed loop with fixed steps. method: 0 = RK4, 1 = forward Euler.
 
     ctrl_every = 0: continuous-time control (evaluated at every stage);
     ctrl_every = m > 0: zero-order hold; the control and the observer/controller states (by
     forward Euler over the period) are updated every m steps.
-    Returns (status, step, index, value): status 0 = ok, 1 = non-finite, 2 = |x| > max_abs.
+    Returns (status, step, index, value): status 0 = ok, 1 = non-finite, 2 = |x| > max_abs (at
+    ``step``, in state ``index``, of value ``value``).
     """
     q_ = np.zeros(N)
     q = borrow_fixed(q_, N)
@@ -220,6 +223,7 @@ def run(x0, t0, dt, nsteps, method, ctrl_every, log_every, P_true, event_steps,
     Tc = dt * ctrl_every
     ev = 0
     ilog = 0
+    status, last, bad, bad_value = 0, nsteps, -1, 0.0
     for k in range(nsteps + 1):
         t = t0 + k * dt
         while ev < event_steps.shape[0] and event_steps[ev] <= k:
@@ -263,7 +267,7 @@ def run(x0, t0, dt, nsteps, method, ctrl_every, log_every, P_true, event_steps,
                 ctrl = continuous
                 held_now = sampled
                 dg = diag
-            _eval(ts, xt, ctrl, held_now, held, p_true, p_nom, p_fr, p_dist, p_ref, p_ctrl, p_obs,
+            _eval(law, ts, xt, ctrl, held_now, held, p_true, p_nom, p_fr, p_dist, p_ref, p_ctrl, p_obs,
                   bufs, M, M0, tau, dg, kk)
             if st == 0:
                 if logging:
@@ -311,11 +315,14 @@ def run(x0, t0, dt, nsteps, method, ctrl_every, log_every, P_true, event_steps,
             v = x[i] + dt * acc[i]
             x[i] = v
             if not math.isfinite(v):
-                _keep_alive((q_, qd_, z_, xc_, qr_, qdr_, qddr_, h0_, gh_, s_, h_, fr_, d_, rhs_, qdd_, dz_, dxc_, wl_, wo_, M_, M0_, tau_, held_, x_, xt_, kk_, acc_, dxb_, diag_log_, p_true_, tlast_, qm_, qdm_, qprev_, tauc_, tdel_, tlim_, meas_))
-                return 1, k + 1, i, v
+                status, bad, bad_value = 1, i, v
+                break
             if i < 2 * N and abs(v) > max_abs:
-                _keep_alive((q_, qd_, z_, xc_, qr_, qdr_, qddr_, h0_, gh_, s_, h_, fr_, d_, rhs_, qdd_, dz_, dxc_, wl_, wo_, M_, M0_, tau_, held_, x_, xt_, kk_, acc_, dxb_, diag_log_, p_true_, tlast_, qm_, qdm_, qprev_, tauc_, tdel_, tlim_, meas_))
-                return 2, k + 1, i, v
+                status, bad, bad_value = 2, i, v
+                break
+        if status != 0:
+            last = k + 1
+            break
     _keep_alive((q_, qd_, z_, xc_, qr_, qdr_, qddr_, h0_, gh_, s_, h_, fr_, d_, rhs_, qdd_, dz_, dxc_, wl_, wo_, M_, M0_, tau_, held_, x_, xt_, kk_, acc_, dxb_, diag_log_, p_true_, tlast_, qm_, qdm_, qprev_, tauc_, tdel_, tlim_, meas_))
-    return 0, nsteps, -1, 0.0
+    return status, last, bad, bad_value
 '''

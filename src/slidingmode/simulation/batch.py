@@ -24,7 +24,7 @@ from dataclasses import dataclass, replace
 from slidingmode._validate import ParameterError, integer
 from slidingmode.observers import NoObserver
 from slidingmode.simulation.compose import is_cached, loop_source
-from slidingmode.simulation.simulate import SimOptions, SimulationDivergedError, loop_spec, simulate
+from slidingmode.simulation.simulate import Loop, SimOptions, SimulationDivergedError, simulate
 
 
 @dataclass(frozen=True)
@@ -41,19 +41,35 @@ class Job:
     observer: object = None
     options: SimOptions | None = None
 
-    def run(self):
+    def run(self, loop: Loop | None = None):
         return simulate(self.plant, self.nominal, self.controller, self.reference, q0=self.q0, qd0=self.qd0,
-                        horizon=self.horizon, observer=self.observer, options=self.options)
+                        horizon=self.horizon, observer=self.observer, options=self.options, loop=loop)
+
+    def own_loop(self) -> Loop:
+        observer = self.observer or NoObserver(self.plant.n_joints)
+        return Loop.of(self.plant, self.nominal, self.controller, self.reference, observer)
+
+
+def shared_loops(jobs: Sequence[Job]) -> list[Loop]:
+    """The loop each job runs in a batch: jobs that differ only in the control law share one
+    (:meth:`Loop.union`), so a batch of several controllers compiles one loop, not one per law."""
+    own = [job.own_loop() for job in jobs]
+    groups: dict[tuple, list[Loop]] = {}
+    for lp in own:
+        groups.setdefault(lp.merge_key(), []).append(lp)
+    merged = {k: Loop.union(v) for k, v in groups.items()}
+    return [merged[lp.merge_key()] for lp in own]
 
 
 _JOBS: Sequence[Job] = ()
+_LOOPS: Sequence[Loop] = ()
 _REDUCE: Callable | None = None
 _ERRORS = "raise"
 
 
 def _run_one(i: int):
     try:
-        r = _JOBS[i].run()
+        r = _JOBS[i].run(_LOOPS[i])
     except SimulationDivergedError as exc:
         if _ERRORS == "raise":
             raise
@@ -75,37 +91,37 @@ def _one_step(job: Job) -> Job:
                replace(opts, log_interval=opts.dt))
 
 
-_WARM: list[Job] = []
+_WARM: list[tuple[Job, Loop]] = []
 
 
 def _compile_one(i: int) -> bool:
+    job, loop = _WARM[i]
     try:
-        _WARM[i].run()
+        job.run(loop)
     except SimulationDivergedError:
         pass
     return True
 
 
-def _distinct_loops(jobs: Sequence[Job]) -> tuple[list[Job], list[str]]:
-    """One one-step job per distinct compiled loop among ``jobs``, and the loops' cache keys."""
-    seen, seen_keys, todo = set(), [], []
-    for job in jobs:
-        observer = job.observer or NoObserver(job.plant.n_joints)
-        key = loop_source(*loop_spec(job.plant, job.nominal, job.controller, job.reference, observer))[0]
+def _distinct_loops(jobs: Sequence[Job]) -> list[tuple[Job, Loop, str]]:
+    """One one-step job per distinct compiled loop among ``jobs`` (run in their shared loops),
+    with the loop and its cache key."""
+    seen, todo = set(), []
+    for job, loop in zip(jobs, shared_loops(jobs), strict=True):
+        key = loop_source(loop)[0]
         if key not in seen:
             seen.add(key)
-            seen_keys.append(key)
-            todo.append(_one_step(job))
-    return todo, seen_keys
+            todo.append((_one_step(job), loop, key))
+    return todo
 
 
 def compile_missing(jobs: Sequence[Job], workers: int | None = None) -> int:
-    """Compile every loop ``jobs`` need that the disk cache lacks, in parallel (one loop per
-    forked process, each writing its loop to the cache); returns how many were compiled. Other
-    processes (pool or Dask workers on this machine) then load the loops instead of compiling."""
+    """Compile every loop ``jobs`` need (as a batch: see :func:`shared_loops`) that the disk
+    cache lacks, in parallel (one loop per forked process, each writing its loop to the cache);
+    returns how many were compiled. Other processes (pool or Dask workers on this machine) then
+    load the loops instead of compiling."""
     global _WARM
-    todo, keys = _distinct_loops(jobs)
-    missing = [job for job, key in zip(todo, keys, strict=True) if not is_cached(key)]
+    missing = [(job, loop) for job, loop, key in _distinct_loops(jobs) if not is_cached(key)]
     workers = default_workers() if workers is None else workers
     _WARM = missing
     try:
@@ -125,9 +141,9 @@ def _warm(jobs: Sequence[Job], workers: int) -> None:
     """Compile (or load) each distinct loop once, here, before the workers fork: missing loops
     are compiled in parallel first (:func:`compile_missing`), then this process loads them all."""
     compile_missing(jobs, workers)
-    for job in _distinct_loops(jobs)[0]:
+    for job, loop, _ in _distinct_loops(jobs):
         try:
-            job.run()
+            job.run(loop)
         except SimulationDivergedError:
             pass
 
@@ -140,7 +156,7 @@ def simulate_many(jobs: Sequence[Job], *, workers: int | None = None, reduce: Ca
     ``errors``: ``"raise"`` (default) re-raises the first divergence; ``"return"`` puts the
     :class:`SimulationDivergedError` in that job's place.
     """
-    global _JOBS, _REDUCE, _ERRORS
+    global _JOBS, _LOOPS, _REDUCE, _ERRORS
     jobs = list(jobs)
     for i, job in enumerate(jobs):
         if not isinstance(job, Job):
@@ -150,7 +166,7 @@ def simulate_many(jobs: Sequence[Job], *, workers: int | None = None, reduce: Ca
     workers = default_workers() if workers is None else workers
     integer("workers", workers, 1)
     workers = min(workers, max(len(jobs), 1))
-    _JOBS, _REDUCE, _ERRORS = jobs, reduce, errors
+    _JOBS, _LOOPS, _REDUCE, _ERRORS = jobs, shared_loops(jobs), reduce, errors
     try:
         if workers == 1 or len(jobs) <= 1:
             return [_run_one(i) for i in range(len(jobs))]
@@ -160,4 +176,4 @@ def simulate_many(jobs: Sequence[Job], *, workers: int | None = None, reduce: Ca
             chunk = max(1, len(jobs) // (4 * workers))
             return list(pool.map(_run_one, range(len(jobs)), chunksize=chunk))
     finally:
-        _JOBS, _REDUCE, _ERRORS = (), None, "raise"
+        _JOBS, _LOOPS, _REDUCE, _ERRORS = (), (), None, "raise"

@@ -57,14 +57,32 @@ def _ref(kernel) -> tuple[str, str]:
     return func.__module__, func.__qualname__
 
 
-def loop_source(kernels: dict[str, object], sizes: tuple[int, int, int, int]) -> tuple[str, str]:
-    """Return ``(key, source)`` of the loop for these kernels and sizes ``(n, nz, nc, ws)``."""
-    n, nz, nc, ws = sizes
-    refs = {alias: _ref(k) for alias, k in sorted(kernels.items())}
+def _law_dispatch(n_laws: int) -> str:
+    """Source of ``control_law(law, ...)``: the law of index ``law`` among ``control_law_0..``
+    (numba inlines it at the IR level: it is only calls, so nothing is compiled twice)."""
+    args = "t, q, qd, qr, qdr, qddr, M0, h0, gh, xc, p, tau, s, dxc, diag, work"
+    lines = ["", "", "@njit(inline='always')", f"def control_law(law, {args}):"]
+    if n_laws == 1:
+        lines.append(f"    control_law_0({args})")
+    for i in range(n_laws if n_laws > 1 else 0):
+        lines.append(f"    {'if' if i == 0 else 'elif'} law == {i}:")
+        lines.append(f"        control_law_{i}({args})")
+    return "\n".join(lines) + "\n"
+
+
+def loop_source(loop) -> tuple[str, str]:
+    """Return ``(key, source)`` of the module of a :class:`~slidingmode.simulation.simulate.Loop`.
+
+    A loop with several laws picks one per run by its index (``run``'s ``law``), so runs of
+    several controllers on one plant share one compiled loop."""
+    n, nz, nc, ws = loop.sizes
+    refs = {alias: _ref(k) for alias, k in loop.kernels}
+    refs.update({f"control_law_{i}": _ref(k) for i, k in enumerate(loop.laws)})
     imports = "\n".join(f"from {mod} import {name} as {alias}" for alias, (mod, name) in refs.items())
     spec = repr((refs, n, nz, nc, ws, package_digest(), numba.__version__, _template.HEADER, _template.BODY))
     key = hashlib.sha256(spec.encode()).hexdigest()[:24]
-    src = _template.HEADER.format(key=key, imports=imports, n=n, nz=nz, nc=nc, ws=ws) + _template.BODY
+    src = (_template.HEADER.format(key=key, imports=imports, n=n, nz=nz, nc=nc, ws=ws) + _law_dispatch(len(loop.laws))
+           + _template.BODY)
     return key, src
 
 
@@ -73,9 +91,9 @@ def is_cached(key: str) -> bool:
     return any((cache_dir() / "__pycache__").glob(f"loop_{key}.run-*.nbc"))
 
 
-def compiled_loop(kernels: dict[str, object], sizes: tuple[int, int, int, int]):
-    """The ``run`` dispatcher of the generated loop module (written once, atomically)."""
-    key, src = loop_source(kernels, sizes)
+def compiled_loop(loop):
+    """The ``run`` dispatcher of the generated module of ``loop`` (written once, atomically)."""
+    key, src = loop_source(loop)
     with _LOCK:
         if key in _LOADED:
             return _LOADED[key]

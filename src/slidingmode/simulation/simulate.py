@@ -155,20 +155,78 @@ class SimulationResult:
         return self.q.shape[1]
 
 
-def loop_spec(plant, nominal, controller, reference, observer) -> tuple[dict, tuple[int, int, int, int]]:
-    """The kernels and sizes ``(n, nz, nc, ws)`` that pick the compiled loop of a run."""
-    n = plant.n_joints
-    kernels = {
-        "true_forward": plant.model.forward_kernel,
-        "nominal_dynamics": nominal.kernel,
-        "friction": plant.friction.kernel,
-        "disturbance": plant.disturbance.kernel,
-        "reference": reference.kernel,
-        "control_law": controller.kernel,
-        "observer_output": observer.output_kernel,
-        "observer_deriv": observer.deriv_kernel,
-    }
-    return kernels, (n, observer.n_state, controller.n_state, max(controller.work_size, 1) * n)
+@dataclass(frozen=True)
+class Loop:
+    """Which compiled loop runs a simulation: the component kernels, the control laws it holds
+    and its sizes ``(n, nz, nc, ws)`` (joints, observer states, controller states, scratch).
+
+    A run's own loop holds its one law (:meth:`of`). :meth:`union` merges the loops of runs
+    that differ only in the law into one that holds every law, sized for the largest: such runs
+    (every controller of a scenario on its plant) then share one compilation, and each gives
+    the bit-identical result of its own loop (the law is picked by its index at run time).
+    """
+
+    kernels: tuple  # (alias, kernel) pairs of every component but the law, sorted by alias
+    laws: tuple
+    sizes: tuple[int, int, int, int]
+
+    @classmethod
+    def of(cls, plant, nominal, controller, reference, observer) -> Loop:
+        n = plant.n_joints
+        kernels = {
+            "true_forward": plant.model.forward_kernel,
+            "nominal_dynamics": nominal.kernel,
+            "friction": plant.friction.kernel,
+            "disturbance": plant.disturbance.kernel,
+            "reference": reference.kernel,
+            "observer_output": observer.output_kernel,
+            "observer_deriv": observer.deriv_kernel,
+        }
+        return cls(tuple(sorted((k, _unbound(v)) for k, v in kernels.items())), (_unbound(controller.kernel),),
+                   (n, observer.n_state, controller.n_state, max(controller.work_size, 1) * n))
+
+    @classmethod
+    def union(cls, loops) -> Loop:
+        """One loop with every law of ``loops``, which must agree on every other component
+        and on ``n`` and ``nz`` (the law order is canonical, so the result does not depend on
+        the order of ``loops``)."""
+        loops = list(loops)
+        first = loops[0]
+        for other in loops[1:]:
+            if other.merge_key() != first.merge_key():
+                raise ParameterError("only loops that differ in the control law alone can be merged")
+        laws = {_kernel_name(law): law for lp in loops for law in lp.laws}
+        laws = [laws[name] for name in sorted(laws)]
+        nc = max(lp.sizes[2] for lp in loops)
+        ws = max(lp.sizes[3] for lp in loops)
+        return cls(first.kernels, tuple(laws), (*first.sizes[:2], nc, ws))
+
+    def merge_key(self) -> tuple:
+        """Loops with equal merge keys can be merged by :meth:`union`."""
+        return tuple((alias, _kernel_name(k)) for alias, k in self.kernels), self.sizes[:2]
+
+    def law_index(self, controller) -> int:
+        names = [_kernel_name(law) for law in self.laws]
+        try:
+            return names.index(_kernel_name(controller.kernel))
+        except ValueError:
+            raise ParameterError(f"this loop has no kernel for the law of {type(controller).__name__}") from None
+
+    def covers(self, own: Loop) -> bool:
+        """Whether this loop can run a simulation whose own loop is ``own``."""
+        return (own.merge_key() == self.merge_key()
+                and _kernel_name(own.laws[0]) in [_kernel_name(law) for law in self.laws]
+                and own.sizes[2] <= self.sizes[2] and own.sizes[3] <= self.sizes[3])
+
+
+def _unbound(kernel):
+    """The kernel itself: a dispatcher read through an instance attribute is a bound method."""
+    return getattr(kernel, "__func__", kernel)
+
+
+def _kernel_name(kernel) -> tuple[str, str]:
+    func = getattr(kernel, "py_func", kernel)
+    return func.__module__, func.__qualname__
 
 
 def check_run(plant, nominal, controller, reference, observer, q0, qd0, horizon, options: SimOptions):
@@ -206,12 +264,17 @@ def simulate(
     observer=None,
     options: SimOptions | None = None,
     t0: float = 0.0,
+    loop: Loop | None = None,
 ) -> SimulationResult:
     """Run the closed loop ``plant <- tau = controller(nominal, reference, observer)``.
 
     The controller and observer see only ``nominal``; ``plant`` (with its friction,
     disturbance and events) is the truth. Raises :class:`SimulationDivergedError` if the state
     becomes non-finite or exceeds ``options.max_abs``.
+
+    ``loop``: a shared compiled loop (:meth:`Loop.union`) that holds this run's law, e.g. one
+    for every controller of a batch; by default the run's own (:meth:`Loop.of`). The result is
+    the same either way.
     """
     options = options or SimOptions()
     observer, q0, qd0, horizon, nsteps, log_every, ctrl_every = check_run(
@@ -220,11 +283,17 @@ def simulate(
     models = plant.models()
     P_true = np.ascontiguousarray(np.stack([m.pack() for m in models]))
     event_steps = plant.event_steps(options.dt)
-    kernels, sizes = loop_spec(plant, nominal, controller, reference, observer)
-    nz, nd = observer.n_state, controller.n_diag
+    own = Loop.of(plant, nominal, controller, reference, observer)
+    if loop is None:
+        loop = own
+    elif not loop.covers(own):
+        raise ParameterError("loop does not hold this run's components (build it with Loop.union of this run's "
+                             "Loop.of)")
+    nz, nc, nd = observer.n_state, controller.n_state, controller.n_diag
     t_build = time.perf_counter()
-    run = compiled_loop(kernels, sizes)
-    x0 = np.concatenate([q0, qd0, observer.initial_state(q0, qd0), controller.initial_state(q0, qd0)])
+    run = compiled_loop(loop)
+    pad = np.zeros(loop.sizes[2] - nc)  # a shared loop's unused controller states (their derivative stays 0)
+    x0 = np.concatenate([q0, qd0, observer.initial_state(q0, qd0), controller.initial_state(q0, qd0), pad])
     nlog = nsteps // log_every + 1 + (1 if nsteps % log_every else 0)
     nx = x0.shape[0]
     L_t = np.zeros(nlog)
@@ -234,7 +303,8 @@ def simulate(
     diag = np.zeros(nd)
     args = (x0, float(t0), options.dt, nsteps, METHODS[options.method], ctrl_every, log_every, P_true, event_steps,
             nominal.pack(), plant.friction.pack(), plant.disturbance.pack(), reference.pack(), controller.pack(),
-            observer.pack(), options.max_abs, L_t, L_x, L_ref, L_tau, L_s, L_gh, L_gamma, L_qdd, diag, options.knobs(n))
+            observer.pack(), options.max_abs, L_t, L_x, L_ref, L_tau, L_s, L_gh, L_gamma, L_qdd, diag, options.knobs(n),
+            loop.law_index(controller))
     misses = sum(run.stats.cache_misses.values())
     hits = sum(run.stats.cache_hits.values())
     t_start = time.perf_counter()
@@ -254,7 +324,7 @@ def simulate(
         t=L_t, q=L_x[:, :n], qd=L_x[:, n:2 * n], qdd=L_qdd,
         q_ref=L_ref[:, 0], qd_ref=L_ref[:, 1], qdd_ref=L_ref[:, 2],
         tau=L_tau, s=L_s, gamma_hat=L_gh, gamma=L_gamma,
-        z=L_x[:, 2 * n:2 * n + nz], xc=L_x[:, 2 * n + nz:],
+        z=L_x[:, 2 * n:2 * n + nz], xc=L_x[:, 2 * n + nz:2 * n + nz + nc],
         stats={
             "steps": nsteps, "dt": options.dt, "sim_seconds": horizon, "wall_seconds": t_end - t_start,
             "setup_seconds": t_start - t_build, "compiled": bool(compiled_now),

@@ -42,6 +42,7 @@ from slidingmode import metrics as mt
 from slidingmode._validate import ParameterError, integer
 from slidingmode.io import atomic_path, write_text
 from slidingmode.simulation import Job, SimulationDivergedError, compile_missing
+from slidingmode.simulation.batch import shared_loops
 from slidingmode.studies.cluster import TaskPool
 from slidingmode.studies.progress import progress_bar
 
@@ -219,9 +220,9 @@ def sample_task(jobs: list[Job], ids: list[str], seed: int, i: int, values: dict
     """Run sample ``i`` (every controller, here, in order): its table rows and |e| envelopes.
     A module-level function, so any :class:`~slidingmode.studies.cluster.TaskPool` can run it."""
     outs = []
-    for job in jobs:
+    for job, loop in zip(jobs, shared_loops(jobs), strict=True):  # the loop compile_missing compiled
         try:
-            outs.append(_reduce(job.run(), settings))
+            outs.append(_reduce(job.run(loop), settings))
         except SimulationDivergedError as exc:
             outs.append(exc)
     envs = {f"{cid}/{i}": o["envelope"] for cid, o in zip(ids, outs, strict=True) if not isinstance(o, Exception)}
