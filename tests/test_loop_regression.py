@@ -29,20 +29,30 @@ def test_same_results_as_before_the_speed_work(sun2022, cid, mode):
         np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max(), err_msg=f)
 
 
-def test_borrowed_views_keep_size_and_copy():
-    """The loop's refcount-free views must behave as arrays inside kernels (``.size``, ``.copy()``:
-    the CRBA copies its parameter vector); an unset item count once made the copy garbage."""
+def test_borrowed_views_and_stack_buffers_behave_as_arrays():
+    """The loop's refcount-free arrays must behave as arrays inside kernels (``.size``, ``.shape``,
+    ``.copy()``: the CRBA copies its parameter vector); an unset item count once made the copy
+    garbage. Stack buffers start at zero and index row-major."""
     from numba import njit
 
-    from slidingmode.simulation._borrow import borrow, borrow_fixed
+    from slidingmode.simulation._borrow import borrow, stack_zeros
 
     @njit
     def use(a, m):
-        v, w = borrow(a), borrow_fixed(m, 3)
-        return v.size, v.copy(), w.size, w.copy()
+        v = borrow(a)
+        w = stack_zeros(3, 2)
+        zero = w.copy()
+        for i in range(3):
+            for j in range(3):
+                w[i, j] = m[i, j]
+        u = stack_zeros(4, 1)
+        u[3] = 2.0
+        return v.size, v.copy(), w.size, w.shape, w.copy(), zero, u.copy()
 
     a, m = np.arange(7.0), np.arange(9.0).reshape(3, 3)
-    n, c, nm, cm = use(a, m)
-    assert n == 7 and nm == 9
+    n, c, nm, shape, cm, zero, u = use(a, m)
+    assert n == 7 and nm == 9 and shape == (3, 3)
     np.testing.assert_array_equal(c, a)
     np.testing.assert_array_equal(cm, m)
+    np.testing.assert_array_equal(zero, np.zeros((3, 3)))
+    np.testing.assert_array_equal(u, [0.0, 0.0, 0.0, 2.0])

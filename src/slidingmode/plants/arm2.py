@@ -14,13 +14,15 @@ from numba import njit
 
 from slidingmode._validate import ParameterError, positive, scalar
 from slidingmode.linalg import solve_spd
+from slidingmode.plants.joints import trig, trigs
 
 
 @njit(forceinline=True)
-def arm2_dynamics(q, qd, p, M, h):
+def arm2_dynamics(q, cs, qd, p, M, h):
     """Fill ``M = M(q)`` and ``h = C(q, qd) qd + G(q)`` of eq (47).
 
-    ``p = (m1, m2, l1, l2, J1, J2, g)``.
+    ``cs = (cos q1, cos q2, sin q1, sin q2)`` (:func:`~slidingmode.plants.joints.joint_trig`);
+    ``cos(q1 + q2) = cos q1 cos q2 - sin q1 sin q2``. ``p = (m1, m2, l1, l2, J1, J2, g)``.
     """
     m1 = p[0]
     m2 = p[1]
@@ -29,10 +31,11 @@ def arm2_dynamics(q, qd, p, M, h):
     J1 = p[4]
     J2 = p[5]
     g = p[6]
-    c2 = math.cos(q[1])
-    s2 = math.sin(q[1])
-    c1 = math.cos(q[0])
-    c12 = math.cos(q[0] + q[1])
+    c1 = cs[0]
+    c2 = cs[1]
+    s1 = cs[2]
+    s2 = cs[3]
+    c12 = c1 * c2 - s1 * s2
     a = m2 * l1 * l2
     M[0, 0] = (m1 + m2) * l1 * l1 + m2 * l2 * l2 + 2.0 * a * c2 + J1
     M[0, 1] = m2 * l2 * l2 + a * c2
@@ -46,23 +49,24 @@ def arm2_dynamics(q, qd, p, M, h):
 
 
 @njit(forceinline=True)
-def arm2_forward(q, qd, taud, fr, p, M, h, qdd):
+def arm2_forward(q, cs, qd, taud, fr, p, M, h, qdd):
     """The true plant's forward dynamics, eq (1): ``M qdd = taud - h - fr`` (``taud``: control
     torque plus disturbance, ``fr``: friction), by a Cholesky solve of eq (47)'s ``M``; ``h`` is
     overwritten with the right-hand side."""
-    arm2_dynamics(q, qd, p, M, h)
+    arm2_dynamics(q, cs, qd, p, M, h)
     for i in range(2):
         h[i] = taud[i] - h[i] - fr[i]
     solve_spd(M, h, qdd)
 
 
 @njit(cache=True)  # safe to cache: the kernel it inlines lives in this file
-def arm2_mass_matrices(Q, p, out):
-    """``out[k] = M(Q[k])`` for a stack of configurations (one call, not one per sample)."""
+def arm2_mass_matrices(Q, CS, p, out):
+    """``out[k] = M(Q[k])`` for a stack of configurations with their ``CS[k]`` (one call, not
+    one per sample)."""
     h = np.empty(2)
     qd = np.zeros(2)
     for k in range(Q.shape[0]):
-        arm2_dynamics(Q[k], qd, p, out[k], h)
+        arm2_dynamics(Q[k], CS[k], qd, p, out[k], h)
 
 
 @njit
@@ -121,21 +125,21 @@ class TwoLinkArm:
     def mass_matrix(self, q) -> np.ndarray:
         M = np.empty((2, 2))
         h = np.empty(2)
-        arm2_dynamics(np.asarray(q, float), np.zeros(2), self.pack(), M, h)
+        arm2_dynamics(np.asarray(q, float), trig(q), np.zeros(2), self.pack(), M, h)
         return M
 
     def mass_matrices(self, Q) -> np.ndarray:
         """``M(q)`` for each row of ``Q`` (shape ``(k, 2)``), in one compiled call."""
         Q = np.ascontiguousarray(Q, dtype=float)
         out = np.empty((Q.shape[0], 2, 2))
-        arm2_mass_matrices(Q, self.pack(), out)
+        arm2_mass_matrices(Q, trigs(Q), self.pack(), out)
         return out
 
     def bias(self, q, qd) -> np.ndarray:
         """``C(q, qd) qd + G(q)``."""
         M = np.empty((2, 2))
         h = np.empty(2)
-        arm2_dynamics(np.asarray(q, float), np.asarray(qd, float), self.pack(), M, h)
+        arm2_dynamics(np.asarray(q, float), trig(q), np.asarray(qd, float), self.pack(), M, h)
         return h
 
     def gravity(self, q) -> np.ndarray:

@@ -15,7 +15,6 @@ about the unit ``axis_i``. Gravity enters as a base acceleration of ``-g``.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -23,19 +22,21 @@ from numba import njit
 
 from slidingmode._validate import ParameterError, nonnegative, positive
 from slidingmode.linalg import solve_spd
+from slidingmode.plants.joints import trig, trigs
 
 JOINT_SIZE = 29  # R0 (9, row-major), p (3), axis (3), mass, com (3), inertia about the com (9), armature
 HEADER = 4  # n, gravity (3)
 
 
 @njit
-def _transforms(q, p, n, R, P):
-    """``R[i]`` (child to parent rotation) and ``P[i]`` (child origin in the parent frame)."""
+def _transforms(cs, p, n, R, P):
+    """``R[i]`` (child to parent rotation) and ``P[i]`` (child origin in the parent frame), from
+    ``cs = (cos q, sin q)`` (:func:`~slidingmode.plants.joints.joint_trig`)."""
     for i in range(n):
         o = HEADER + JOINT_SIZE * i
         ax, ay, az = p[o + 12], p[o + 13], p[o + 14]
-        c = math.cos(q[i])
-        s = math.sin(q[i])
+        c = cs[i]
+        s = cs[n + i]
         t = 1.0 - c
         # Rodrigues: rotation by q_i about the unit axis
         J00 = c + t * ax * ax
@@ -216,7 +217,7 @@ def chain_mass_matrix(p, n, R, P, M):
 
 
 @njit
-def chain_dynamics(q, qd, p, M, h):
+def chain_dynamics(q, cs, qd, p, M, h):
     """Fill ``M = M(q)`` (CRBA) and ``h = C(q, qd) qd + G(q)`` (one RNEA pass with ``qdd = 0``)
     of the chain packed in ``p``: what a controller's nominal model provides."""
     n = q.shape[0]
@@ -225,7 +226,7 @@ def chain_dynamics(q, qd, p, M, h):
     V = np.empty((n, 6))
     A = np.empty((n, 6))
     F = np.empty((n, 6))
-    _transforms(q, p, n, R, P)
+    _transforms(cs, p, n, R, P)
     _rnea(p, n, R, P, qd, np.zeros(n), h, V, A, F)
     chain_mass_matrix(p, n, R, P, M)
 
@@ -293,7 +294,7 @@ def _inertia_to_parent(R, P, i, Ia, out, S3):
 
 
 @njit
-def chain_forward(q, qd, taud, fr, p, M, h, qdd):
+def chain_forward(q, cs, qd, taud, fr, p, M, h, qdd):
     """Forward dynamics of the true plant by the articulated-body algorithm (ABA; Featherstone
     2008, Table 7.1): ``qdd`` under the joint torque ``taud - fr`` (control plus disturbance,
     minus friction), in O(n); joint armature enters each joint's D. ``M`` and ``h`` are unused
@@ -302,7 +303,7 @@ def chain_forward(q, qd, taud, fr, p, M, h, qdd):
     R = np.empty((n, 9))
     P = np.empty((n, 3))
     IA = np.empty((n, 6, 6))
-    _transforms(q, p, n, R, P)
+    _transforms(cs, p, n, R, P)
     V = np.empty((n, 6))
     C = np.empty((n, 6))
     PA = np.empty((n, 6))
@@ -371,22 +372,23 @@ def chain_forward(q, qd, taud, fr, p, M, h, qdd):
 
 
 @njit(cache=True)  # safe to cache: every kernel it inlines lives in this file
-def chain_mass_matrices(Q, p, out):
-    """``out[k] = M(Q[k])`` for a stack of configurations (one call, not one per sample)."""
+def chain_mass_matrices(Q, CS, p, out):
+    """``out[k] = M(Q[k])`` for a stack of configurations with their ``CS[k]`` (one call, not
+    one per sample)."""
     n = Q.shape[1]
     h = np.empty(n)
     qd = np.zeros(n)
     for k in range(Q.shape[0]):
-        chain_dynamics(Q[k], qd, p, out[k], h)
+        chain_dynamics(Q[k], CS[k], qd, p, out[k], h)
 
 
 @njit
-def chain_forward_crba(q, qd, taud, fr, p, M, h, qdd):
+def chain_forward_crba(q, cs, qd, taud, fr, p, M, h, qdd):
     """Forward dynamics as :func:`chain_forward` computes it, by another route: ``M`` (CRBA) and
     ``h`` (RNEA), then a Cholesky solve of ``M qdd = taud - h - fr``, O(n^3), as fast as ABA
     at 6-7 joints within measurement noise (``benchmarks/bench_chain.py``). ``h`` is overwritten
     with the right-hand side."""
-    chain_dynamics(q, qd, p, M, h)
+    chain_dynamics(q, cs, qd, p, M, h)
     for i in range(q.shape[0]):
         h[i] = taud[i] - h[i] - fr[i]
     solve_spd(M, h, qdd)
@@ -499,25 +501,26 @@ class SerialChain:
 
     def mass_matrix(self, q) -> np.ndarray:
         M = np.empty((self.n_joints, self.n_joints))
-        chain_dynamics(np.asarray(q, float), np.zeros(self.n_joints), self.pack(), M, np.empty(self.n_joints))
+        chain_dynamics(np.asarray(q, float), trig(q), np.zeros(self.n_joints), self.pack(), M, np.empty(self.n_joints))
         return M
 
     def mass_matrices(self, Q) -> np.ndarray:
         """``M(q)`` for each row of ``Q`` (shape ``(k, n)``), in one compiled call."""
         Q = np.ascontiguousarray(Q, dtype=float)
         out = np.empty((Q.shape[0], self.n_joints, self.n_joints))
-        chain_mass_matrices(Q, self.pack(), out)
+        chain_mass_matrices(Q, trigs(Q), self.pack(), out)
         return out
 
     def forward(self, q, qd, tau) -> np.ndarray:
         """``qdd`` under the joint torque ``tau`` (by :attr:`forward_algorithm`)."""
         n = self.n_joints
         qdd = np.empty(n)
-        self.forward_kernel(np.asarray(q, float), np.asarray(qd, float), np.asarray(tau, float), np.zeros(n),
+        self.forward_kernel(np.asarray(q, float), trig(q), np.asarray(qd, float), np.asarray(tau, float), np.zeros(n),
                             self.pack(), np.empty((n, n)), np.empty(n), qdd)
         return qdd
 
     def bias(self, q, qd) -> np.ndarray:
         h = np.empty(self.n_joints)
-        chain_dynamics(np.asarray(q, float), np.asarray(qd, float), self.pack(), np.empty((self.n_joints,) * 2), h)
+        chain_dynamics(np.asarray(q, float), trig(q), np.asarray(qd, float), self.pack(), np.empty((self.n_joints,) * 2),
+                       h)
         return h

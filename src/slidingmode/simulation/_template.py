@@ -3,10 +3,12 @@ the component imports, the law dispatch and the sizes and writes the result as a
 can cache.
 
 Speed rules (measured, see ``shared/specs/engine.md`` and ``benchmarks/``): the hot path creates
-no array views and passes no reference-counted arrays (buffers are borrowed views of fixed
-shape, see ``_borrow``); components are ``forceinline=True``, so LLVM (not numba's IR inliner,
-which copies and re-types every inlined body: with it on every component a cold compile took
-83 s instead of 19 s) merges them into the stage evaluation ``_eval``. ``_eval`` itself, and the
+no array views and passes no reference-counted arrays (buffers are stack arrays of fixed shape,
+arguments borrowed views, see ``_borrow``); the cos and sin of the joint angles are computed
+once per evaluation for both models (``plants.joints``); components are ``forceinline=True``, so
+LLVM (not numba's IR inliner, which copies and re-types every inlined body: with it on every
+component a cold compile took 83 s instead of 19 s) merges them into the stage evaluation
+``_eval``. ``_eval`` itself, and the
 law dispatch, are inlined at numba's IR level: each has a single call site and a body of calls,
 so this copies little and spares compiling and optimizing them as functions of their own (about
 10 % of a cold compile). The first RK stage of a step is at (t_k, x_k), so it also serves the
@@ -21,13 +23,15 @@ import math
 import numpy as np
 from numba import njit
 
-from slidingmode.simulation._borrow import borrow, borrow_fixed
+from slidingmode.plants.joints import joint_trig
+from slidingmode.simulation._borrow import borrow, stack_zeros
 {imports}
 
 N = {n}
 NZ = {nz}
 NC = {nc}
 NX = 2 * N + NZ + NC
+NCS = 2 * N  # cos and sin of each joint angle
 WS = {ws}
 NZB = max(NZ, 1)  # buffer sizes (a zero-length state still gets a buffer)
 NCB = max(NC, 1)
@@ -42,23 +46,28 @@ def _eval_py(law, t, x, compute_ctrl, use_held, held, p_true, p_nom, p_fr, p_dis
     writes dx = (qd, qdd, dz, dxc), with dz = dxc = 0 under a held torque (sampled control
     advances those states by forward Euler at its instants). ``bufs`` holds the signal buffers
     (a tuple, to keep the argument list short)."""
-    q, qd, z, xc, qr, qdr, qddr, h0, gh, s, h, fr, d, rhs, qdd, dz, dxc, wl, wo, tlast, qm, qdm, tauc, tlim, meas = bufs
+    (q, qd, z, xc, qr, qdr, qddr, h0, gh, s, h, fr, d, rhs, qdd, dz, dxc, wl, wo, tlast, qm, qdm, tauc, tlim, meas, cs,
+     csm) = bufs
     for i in range(N):
         q[i] = x[i]
         qd[i] = x[N + i]
+    joint_trig(q, cs)  # once for both models at the true state
     for i in range(NZ):
         z[i] = x[2 * N + i]
     for i in range(NC):
         xc[i] = x[2 * N + NZ + i]
     if compute_ctrl:
+        csn = cs
         if meas[0] != 0.0:  # the controller sees the measured state (sampled control's sensor model)
             for i in range(N):
                 q[i] = qm[i]
                 qd[i] = qdm[i]
+            joint_trig(q, csm)
+            csn = csm
         if t != tlast[0]:  # time-only terms once per distinct stage time (RK4 stages 2 and 3 share one)
             reference(t, p_ref, qr, qdr, qddr)
             tlast[0] = t
-        nominal_dynamics(q, qd, p_nom, M0, h0)
+        nominal_dynamics(q, csn, qd, p_nom, M0, h0)
         observer_output(q, qd, z, p_obs, gh)
         control_law(law, t, q, qd, qr, qdr, qddr, M0, h0, gh, xc, p_ctrl, tau, s, dxc, diag, wl)
         for i in range(N):  # actuator saturation (infinite limits: off)
@@ -79,7 +88,7 @@ def _eval_py(law, t, x, compute_ctrl, use_held, held, p_true, p_nom, p_fr, p_dis
         tlast[1] = t
     for i in range(N):
         rhs[i] = tau[i] + d[i]
-    true_forward(q, qd, rhs, fr, p_true, M, h, qdd)
+    true_forward(q, cs, qd, rhs, fr, p_true, M, h, qdd)
     for i in range(N):
         dx[i] = qd[i]
         dx[N + i] = qdd[i]
@@ -114,68 +123,41 @@ def run(x0, t0, dt, nsteps, method, ctrl_every, log_every, P_true, event_steps,
     Returns (status, step, index, value): status 0 = ok, 1 = non-finite, 2 = |x| > max_abs (at
     ``step``, in state ``index``, of value ``value``).
     """
-    q_ = np.zeros(N)
-    q = borrow_fixed(q_, N)
-    qd_ = np.zeros(N)
-    qd = borrow_fixed(qd_, N)
-    z_ = np.zeros(NZB)
-    z = borrow_fixed(z_, NZB)
-    xc_ = np.zeros(NCB)
-    xc = borrow_fixed(xc_, NCB)
-    qr_ = np.zeros(N)
-    qr = borrow_fixed(qr_, N)
-    qdr_ = np.zeros(N)
-    qdr = borrow_fixed(qdr_, N)
-    qddr_ = np.zeros(N)
-    qddr = borrow_fixed(qddr_, N)
-    h0_ = np.zeros(N)
-    h0 = borrow_fixed(h0_, N)
-    gh_ = np.zeros(N)
-    gh = borrow_fixed(gh_, N)
-    s_ = np.zeros(N)
-    s = borrow_fixed(s_, N)
-    h_ = np.zeros(N)
-    h = borrow_fixed(h_, N)
-    fr_ = np.zeros(N)
-    fr = borrow_fixed(fr_, N)
-    d_ = np.zeros(N)
-    d = borrow_fixed(d_, N)
-    rhs_ = np.zeros(N)
-    rhs = borrow_fixed(rhs_, N)
-    qdd_ = np.zeros(N)
-    qdd = borrow_fixed(qdd_, N)
-    dz_ = np.zeros(NZB)
-    dz = borrow_fixed(dz_, NZB)
-    dxc_ = np.zeros(NCB)
-    dxc = borrow_fixed(dxc_, NCB)
-    wl_ = np.zeros(WS)
-    wl = borrow_fixed(wl_, WS)
-    wo_ = np.zeros(N)
-    wo = borrow_fixed(wo_, N)
-    M_ = np.zeros((N, N))
-    M = borrow_fixed(M_, N)
-    M0_ = np.zeros((N, N))
-    M0 = borrow_fixed(M0_, N)
-    tau_ = np.zeros(N)
-    tau = borrow_fixed(tau_, N)
-    held_ = np.zeros(N)
-    held = borrow_fixed(held_, N)
-    tlast_ = np.full(2, np.nan)  # times at which the reference and the disturbance were last evaluated
-    tlast = borrow_fixed(tlast_, 2)
-    qm_ = np.zeros(N)  # the measured state the controller sees at sampled instants
-    qm = borrow_fixed(qm_, N)
-    qdm_ = np.zeros(N)
-    qdm = borrow_fixed(qdm_, N)
-    qprev_ = np.zeros(N)
-    qprev = borrow_fixed(qprev_, N)
-    tauc_ = np.zeros(N)  # the torque the law computed (before a hold or a delay)
-    tauc = borrow_fixed(tauc_, N)
-    tdel_ = np.zeros(N)  # with a one-sample delay: the torque computed at the previous instant
-    tdel = borrow_fixed(tdel_, N)
-    tlim_ = np.empty(N)
-    tlim = borrow_fixed(tlim_, N)
-    meas_ = np.zeros(1)
-    meas = borrow_fixed(meas_, 1)
+    q = stack_zeros(N, 1)
+    qd = stack_zeros(N, 1)
+    z = stack_zeros(NZB, 1)
+    xc = stack_zeros(NCB, 1)
+    qr = stack_zeros(N, 1)
+    qdr = stack_zeros(N, 1)
+    qddr = stack_zeros(N, 1)
+    h0 = stack_zeros(N, 1)
+    gh = stack_zeros(N, 1)
+    s = stack_zeros(N, 1)
+    h = stack_zeros(N, 1)
+    fr = stack_zeros(N, 1)
+    d = stack_zeros(N, 1)
+    rhs = stack_zeros(N, 1)
+    qdd = stack_zeros(N, 1)
+    dz = stack_zeros(NZB, 1)
+    dxc = stack_zeros(NCB, 1)
+    wl = stack_zeros(WS, 1)
+    wo = stack_zeros(N, 1)
+    M = stack_zeros(N, 2)
+    M0 = stack_zeros(N, 2)
+    tau = stack_zeros(N, 1)
+    held = stack_zeros(N, 1)
+    tlast = stack_zeros(2, 1)  # times at which the reference and the disturbance were last evaluated
+    tlast[0] = np.nan
+    tlast[1] = np.nan
+    qm = stack_zeros(N, 1)  # the measured state the controller sees at sampled instants
+    qdm = stack_zeros(N, 1)
+    qprev = stack_zeros(N, 1)
+    tauc = stack_zeros(N, 1)  # the torque the law computed (before a hold or a delay)
+    tdel = stack_zeros(N, 1)  # with a one-sample delay: the torque computed at the previous instant
+    tlim = stack_zeros(N, 1)
+    meas = stack_zeros(1, 1)
+    cs = stack_zeros(NCS, 1)  # cos and sin of the joint angles: true state, measured state
+    csm = stack_zeros(NCS, 1)
     for i in range(N):
         tlim[i] = knobs[4 + 2 * N + i]
     measure = knobs[0] != 0.0
@@ -185,17 +167,14 @@ def run(x0, t0, dt, nsteps, method, ctrl_every, log_every, P_true, event_steps,
         np.random.seed(int(knobs[3]))
     first_instant = True
     bufs = (q, qd, z, xc, qr, qdr, qddr, h0, gh, s, h, fr, d, rhs, qdd, dz, dxc, wl, wo, tlast, qm, qdm, tauc, tlim,
-            meas)
-    x_ = x0.copy()
-    x = borrow_fixed(x_, NX)
-    xt_ = np.empty(NX)
-    xt = borrow_fixed(xt_, NX)
-    kk_ = np.empty(NX)
-    kk = borrow_fixed(kk_, NX)
-    acc_ = np.empty(NX)
-    acc = borrow_fixed(acc_, NX)
-    dxb_ = np.empty(NX)
-    dxb = borrow_fixed(dxb_, NX)
+            meas, cs, csm)
+    x = stack_zeros(NX, 1)
+    for i in range(NX):
+        x[i] = x0[i]
+    xt = stack_zeros(NX, 1)
+    kk = stack_zeros(NX, 1)
+    acc = stack_zeros(NX, 1)
+    dxb = stack_zeros(NX, 1)
     diag_log_ = np.zeros(diag.shape[0])
     diag_log = borrow(diag_log_)
     p_true_ = P_true[0].copy()
@@ -323,6 +302,6 @@ def run(x0, t0, dt, nsteps, method, ctrl_every, log_every, P_true, event_steps,
         if status != 0:
             last = k + 1
             break
-    _keep_alive((q_, qd_, z_, xc_, qr_, qdr_, qddr_, h0_, gh_, s_, h_, fr_, d_, rhs_, qdd_, dz_, dxc_, wl_, wo_, M_, M0_, tau_, held_, x_, xt_, kk_, acc_, dxb_, diag_log_, p_true_, tlast_, qm_, qdm_, qprev_, tauc_, tdel_, tlim_, meas_))
+    _keep_alive((diag_log_, p_true_))
     return status, last, bad, bad_value
 '''

@@ -28,6 +28,7 @@ from numba import njit
 from slidingmode._validate import ParameterError
 from slidingmode.plants.disturbance import sinusoid_sum
 from slidingmode.plants.friction import viscous_coulomb
+from slidingmode.plants.joints import trig
 from slidingmode.plants.mujoco_plant import _mujoco, plant_mjcf
 from slidingmode.simulation.simulate import SimOptions, SimulationDivergedError, SimulationResult, check_run
 
@@ -113,7 +114,7 @@ def simulate_mujoco(plant, nominal, controller, reference, *, q0, qd0, horizon: 
         instant = k % ctrl_every == 0 and k < nsteps
         if instant or k % log_every == 0:
             ref_k(t, p_ref, qr, qdr, qddr)
-            nom_k(q, qd, p_nom, M0, h0)
+            nom_k(q, trig(q), qd, p_nom, M0, h0)
             obs_out(q, qd, z_buf, p_obs, gh)
         if instant:
             law_k(t, q, qd, qr, qdr, qddr, M0, h0, gh, xc_buf, p_ctrl, tau, s, dxc, diag, work)
