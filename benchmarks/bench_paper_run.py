@@ -1,10 +1,13 @@
 """Time the paper run (20 s, RK4, dt = 1e-4, RNFTSMC + NDOB at every stage) once compiled.
 
 Reports the minimum of N runs (noisy 2-core machines: repeat and take the minimum), the
-real-time factor, and the ratio to a baseline measured in the same run: the same closed loop
-written as a plain Python + NumPy loop (what a user would write first), timed on a short
-horizon and scaled per step. Also the cost of logging at 1 ms (against logging only the ends,
-interleaved runs) and `slidingmode reproduce sun2022` end to end (warm cache).
+real-time factor, and ratios to two baselines measured in the same run, interleaved with ours:
+the hand-written monolithic numba loop of the same benchmark (``_mono_sun2022.py``: constants
+folded, scalars in registers; issue 4's stand-in for hand-written C, which it matches within a
+few % per ``shared/specs/engine.md``), and the same closed loop written as a plain Python +
+NumPy loop (what a user would write first), timed on a short horizon and scaled per step. Also
+the cost of logging at 1 ms (against logging only the ends, interleaved runs) and
+`slidingmode reproduce sun2022` end to end (warm cache).
 
     python benchmarks/bench_paper_run.py [--repeat 10]
 """
@@ -21,6 +24,8 @@ from dataclasses import replace
 
 import numpy as np
 
+from _mono_sun2022 import paper_run as mono_paper_run
+from slidingmode import metrics
 from slidingmode.scenario import load_scenario
 from slidingmode.simulation import simulate
 
@@ -101,10 +106,18 @@ def main():
     first = once()
     first_call = time.perf_counter() - t
     once_unlogged()
-    times, unlogged = [], []
-    for _ in range(args.repeat):  # interleaved, so drift on a noisy machine hits both alike
+    mono_metrics, _ = mono_paper_run()  # compiles (or loads) the monolith
+    times, unlogged, mono = [], [], []
+    for _ in range(args.repeat):  # interleaved, so drift on a noisy machine hits all alike
         times.append(once().stats["wall_seconds"])
         unlogged.append(once_unlogged().stats["wall_seconds"])
+        t = time.perf_counter()
+        mono_paper_run()
+        mono.append(time.perf_counter() - t)
+    # the monolith computes the same closed loop: its IAE (trapezoid on every step) must agree
+    ours_iae = metrics.iae(first)
+    if not np.allclose(mono_metrics[:2], ours_iae, rtol=1e-3):
+        raise SystemExit(f"the monolith disagrees with the library: IAE {mono_metrics[:2]} against {ours_iae}")
     steps = first.stats["steps"]
     numpy_loop(sc, spec, 0.001)  # compile the Python-level model kernels outside the timing
     t = time.perf_counter()
@@ -119,6 +132,7 @@ def main():
         "seconds_min": min(times), "seconds_median": float(np.median(times)), "steps": steps,
         "sim_seconds": sc.horizon, "first_call_seconds": first_call,
         "real_time_factor": sc.horizon / min(times), "steps_per_second": steps / min(times),
+        "monolith_seconds_min": min(mono), "ratio_to_monolith": min(times) / min(mono),
         "numpy_loop_seconds_per_step": np_per_step, "speedup_vs_numpy_loop": np_per_step * steps / min(times),
         "reproduce_seconds": reproduce,
         "unlogged_seconds_min": min(unlogged), "logging_overhead": min(times) / min(unlogged) - 1.0,
