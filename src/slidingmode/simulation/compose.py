@@ -2,8 +2,10 @@
 
 The loop's source is generated as a module file whose name is a hash of everything its
 machine code depends on: the kernels it imports, the sizes, the source of every file of this
-package and the numba version. numba's own cache checks only the caller's file, so a kernel
-edited in another file would otherwise be served stale; with the hash, an edit anywhere in the
+package, the numba version and its optimization level (``NUMBA_OPT``; ``NUMBA_OPT=max`` makes
+the paper run about 10 % faster for about 10 % more compile time, ``benchmarks/``). numba's own
+cache checks only the caller's file, so a kernel edited in another file would otherwise be
+served stale; with the hash, an edit anywhere in the
 package gives a new file and a recompile, and an unchanged package hits the cache in every
 process (``shared/specs/engine.md`` lists the alternatives that do not).
 
@@ -79,7 +81,8 @@ def loop_source(loop) -> tuple[str, str]:
     refs = {alias: _ref(k) for alias, k in loop.kernels}
     refs.update({f"control_law_{i}": _ref(k) for i, k in enumerate(loop.laws)})
     imports = "\n".join(f"from {mod} import {name} as {alias}" for alias, (mod, name) in refs.items())
-    spec = repr((refs, n, nz, nc, ws, package_digest(), numba.__version__, _template.HEADER, _template.BODY))
+    spec = repr((refs, n, nz, nc, ws, package_digest(), numba.__version__, str(numba.config.OPT), _template.HEADER,
+                 _template.BODY))
     key = hashlib.sha256(spec.encode()).hexdigest()[:24]
     src = (_template.HEADER.format(key=key, imports=imports, n=n, nz=nz, nc=nc, ws=ws) + _law_dispatch(len(loop.laws))
            + _template.BODY)
