@@ -20,15 +20,17 @@ from numba import njit
 
 from slidingmode.bench import bench
 from slidingmode.plants.chain import FORWARD
+from slidingmode.plants.joints import joint_trig
 from slidingmode.scenario import load_scenario
 
 
 def _make_caller(kernel):
     @njit
-    def calls(q, qd, tau, fr, p, M, h, qdd, k):
+    def calls(q, cs, qd, tau, fr, p, M, h, qdd, k):
         for _ in range(k):
             q[0] += 1e-9  # a new state each call
-            kernel(q, qd, tau, fr, p, M, h, qdd)
+            joint_trig(q, cs)  # as the loop does, once per stage for both models
+            kernel(q, cs, qd, tau, fr, p, M, h, qdd)
         return qdd[0]
 
     return calls
@@ -38,7 +40,7 @@ def kernel_seconds(chain, route: str, calls: int = 40_000) -> float:
     n = chain.n_joints
     rng = np.random.default_rng(0)
     q, qd, tau = rng.uniform(-1, 1, n), rng.uniform(-1, 1, n), rng.uniform(-5, 5, n)
-    args = (q, qd, tau, np.zeros(n), chain.pack(), np.empty((n, n)), np.empty(n), np.empty(n))
+    args = (q, np.empty(2 * n), qd, tau, np.zeros(n), chain.pack(), np.empty((n, n)), np.empty(n), np.empty(n))
     f = _make_caller(FORWARD[route])
     f(*args, 10)
     t0 = time.perf_counter()

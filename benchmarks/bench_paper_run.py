@@ -23,8 +23,8 @@ import time
 from dataclasses import replace
 
 import numpy as np
-
 from _mono_sun2022 import paper_run as mono_paper_run
+
 from slidingmode import metrics
 from slidingmode.scenario import load_scenario
 from slidingmode.simulation import simulate

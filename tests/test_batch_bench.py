@@ -76,3 +76,13 @@ def test_shared_loop_gives_each_controller_its_own_loops_result(sun2022, sun2022
     assert other_plant.merge_key() == only_rn.merge_key()  # zero friction is the same kernel
     with pytest.raises(ValueError, match="differ in the control law alone"):
         Loop.union([only_rn, replace(only_rn, sizes=(2, 0, 0, 2))])
+    with pytest.raises(ValueError, match="needs at least one Loop"):
+        Loop.union([])
+    with pytest.raises(ValueError, match="loop must be a slidingmode.simulation.Loop or None, got str"):
+        jobs[0].run("x")
+    with pytest.raises(ValueError, match=r"jobs\[1\] must be a slidingmode.simulation.Job, got int"):
+        shared_loops([jobs[0], 3])
+    from slidingmode.simulation import compile_missing
+
+    with pytest.raises(ValueError, match="loops must be one of"):
+        compile_missing(jobs[:1], 1, loops="all")

@@ -38,6 +38,13 @@ class ScenarioRun:
         return {cid: mt.all_metrics(r, m.after, m.convergence_tol, m.reaching_tol) for cid, r in self.results.items()}
 
 
+def scenario_jobs(sc: Scenario, specs=None) -> list[Job]:
+    """One :class:`~slidingmode.simulation.Job` per controller spec (default: all of ``sc``)."""
+    specs = sc.controllers if specs is None else specs
+    return [Job(sc.plant, sc.nominal, s.controller, sc.reference, sc.q0, sc.qd0, sc.horizon, s.observer, sc.options)
+            for s in specs]
+
+
 def run_scenario(sc: Scenario, controllers: list[str] | None = None, theory: bool = False,
                  workers: int | None = None) -> ScenarioRun:
     """Simulate every controller of ``sc`` (or those listed) on the scenario's true plant; with
@@ -45,8 +52,7 @@ def run_scenario(sc: Scenario, controllers: list[str] | None = None, theory: boo
     The runs are independent and go through :func:`~slidingmode.simulation.simulate_many`
     (``workers`` processes, default one per core; results do not depend on the count)."""
     specs = sc.controllers if controllers is None else [sc.controller(c) for c in controllers]
-    jobs = [Job(sc.plant, sc.nominal, s.controller, sc.reference, sc.q0, sc.qd0, sc.horizon, s.observer, sc.options)
-            for s in specs]
+    jobs = scenario_jobs(sc, specs)
     extra = {}
     if theory and any(c.id == "rnftsmc" for c in sc.controllers):
         from slidingmode.theory import theory_jobs
@@ -71,16 +77,18 @@ def mujoco_comparison(sc: Scenario, cid: str = "rnftsmc", control_period: float 
     (MuJoCo holds friction and the disturbance over its step)."""
     from dataclasses import replace
 
-    from slidingmode.simulation import simulate
+    from slidingmode.simulation import shared_loops, simulate
     from slidingmode.simulation.mujoco_sim import simulate_mujoco
 
     spec = sc.controller(cid)
+    # the loop run_scenario compiled for all the scenario's controllers: no extra compile
+    loop = shared_loops(scenario_jobs(sc))[[s.id for s in sc.controllers].index(cid)]
     refine = (5 if sc.options.dt > 1e-4 else 1) if refine is None else refine
     out = {}
     for suffix, dt in (("sampled", sc.options.dt), ("fine", sc.options.dt / refine))[: 1 + (refine > 1)]:
         opts = replace(sc.options, dt=dt, control_period=control_period)
         kw = dict(q0=sc.q0, qd0=sc.qd0, horizon=sc.horizon, observer=spec.observer, options=opts)
-        out[f"analytic_{suffix}"] = simulate(sc.plant, sc.nominal, spec.controller, sc.reference, **kw)
+        out[f"analytic_{suffix}"] = simulate(sc.plant, sc.nominal, spec.controller, sc.reference, loop=loop, **kw)
         out["mujoco" if suffix == "sampled" else "mujoco_fine"] = simulate_mujoco(
             sc.plant, sc.nominal, spec.controller, sc.reference, **kw)
     return out

@@ -21,22 +21,14 @@ from numba.core import cgutils
 from numba.extending import intrinsic
 
 
-def _view(context, builder, aryty, value, shape=None):
+def _view(context, builder, aryty, value):
     src = context.make_array(aryty)(context, builder, value=value)
     dst = context.make_array(aryty)(context, builder)
     dst.data = src.data
     dst.itemsize = src.itemsize
-    intp = context.get_value_type(types.intp)
-    if shape is None:
-        dst.shape = src.shape
-        dst.strides = src.strides
-        dst.nitems = src.nitems  # left unset, .size and .copy() of a view would read garbage
-    else:
-        dst.nitems = intp(int(np.prod(shape)))
-        item = context.get_abi_sizeof(context.get_data_type(aryty.dtype))
-        strides = [item * (shape[-1] if d == 0 and len(shape) == 2 else 1) for d in range(len(shape))]
-        dst.shape = cgutils.pack_array(builder, [intp(s) for s in shape])
-        dst.strides = cgutils.pack_array(builder, [intp(s) for s in strides])
+    dst.shape = src.shape
+    dst.strides = src.strides
+    dst.nitems = src.nitems  # left unset, .size and .copy() of a view would read garbage
     dst.meminfo = cgutils.get_null_value(dst.meminfo.type)
     dst.parent = cgutils.get_null_value(dst.parent.type)
     return dst._getvalue()

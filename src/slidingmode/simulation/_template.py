@@ -189,12 +189,12 @@ def run(x0, t0, dt, nsteps, method, ctrl_every, log_every, P_true, event_steps,
     diag = borrow(diag)
     if method == 0:  # classical RK4: stage times, stage weights, next-stage offsets
         nst = 4
-        cs = (0.0, 0.5, 0.5, 1.0)
+        c_stage = (0.0, 0.5, 0.5, 1.0)
         bs = (1.0 / 6.0, 1.0 / 3.0, 1.0 / 3.0, 1.0 / 6.0)
         an = (0.5, 0.5, 1.0, 0.0)
     else:  # forward Euler
         nst = 1
-        cs = (0.0, 0.0, 0.0, 0.0)
+        c_stage = (0.0, 0.0, 0.0, 0.0)
         bs = (1.0, 0.0, 0.0, 0.0)
         an = (0.0, 0.0, 0.0, 0.0)
     sampled = ctrl_every > 0
@@ -215,7 +215,7 @@ def run(x0, t0, dt, nsteps, method, ctrl_every, log_every, P_true, event_steps,
             xt[i] = x[i]
             acc[i] = 0.0
         for st in range(nst):
-            ts = t + cs[st] * dt
+            ts = t + c_stage[st] * dt
             if st == 0:
                 # the first stage is at (t_k, x_k): it also serves the log and the control instant.
                 # Sampled control computes the law here at instants (and, for the log only, at

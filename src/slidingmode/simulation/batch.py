@@ -53,6 +53,9 @@ class Job:
 def shared_loops(jobs: Sequence[Job]) -> list[Loop]:
     """The loop each job runs in a batch: jobs that differ only in the control law share one
     (:meth:`Loop.union`), so a batch of several controllers compiles one loop, not one per law."""
+    for i, job in enumerate(jobs):
+        if not isinstance(job, Job):
+            raise ParameterError(f"jobs[{i}] must be a slidingmode.simulation.Job, got {type(job).__name__}")
     own = [job.own_loop() for job in jobs]
     groups: dict[tuple, list[Loop]] = {}
     for lp in own:
@@ -103,11 +106,22 @@ def _compile_one(i: int) -> bool:
     return True
 
 
-def _distinct_loops(jobs: Sequence[Job]) -> list[tuple[Job, Loop, str]]:
-    """One one-step job per distinct compiled loop among ``jobs`` (run in their shared loops),
-    with the loop and its cache key."""
+LOOP_SETS = ("shared", "own", "both")
+
+
+def _distinct_loops(jobs: Sequence[Job], loops: str = "shared") -> list[tuple[Job, Loop, str]]:
+    """One one-step job per distinct compiled loop that ``jobs`` run in, with the loop and its
+    cache key: their shared loops (as :func:`simulate_many` runs them), each job's own loop (as
+    ``job.run()`` does), or both."""
+    if loops not in LOOP_SETS:
+        raise ParameterError(f"loops must be one of {LOOP_SETS}, got {loops!r}")
+    pairs = []
+    if loops in ("shared", "both"):
+        pairs += list(zip(jobs, shared_loops(jobs), strict=True))
+    if loops in ("own", "both"):
+        pairs += [(job, job.own_loop()) for job in jobs]
     seen, todo = set(), []
-    for job, loop in zip(jobs, shared_loops(jobs), strict=True):
+    for job, loop in pairs:
         key = loop_source(loop)[0]
         if key not in seen:
             seen.add(key)
@@ -115,13 +129,14 @@ def _distinct_loops(jobs: Sequence[Job]) -> list[tuple[Job, Loop, str]]:
     return todo
 
 
-def compile_missing(jobs: Sequence[Job], workers: int | None = None) -> int:
-    """Compile every loop ``jobs`` need (as a batch: see :func:`shared_loops`) that the disk
-    cache lacks, in parallel (one loop per forked process, each writing its loop to the cache);
-    returns how many were compiled. Other processes (pool or Dask workers on this machine) then
-    load the loops instead of compiling."""
+def compile_missing(jobs: Sequence[Job], workers: int | None = None, loops: str = "shared") -> int:
+    """Compile every loop ``jobs`` need that the disk cache lacks, in parallel (one loop per
+    forked process, each writing its loop to the cache); returns how many were compiled. Other
+    processes (pool or Dask workers on this machine) then load the loops instead of compiling.
+    ``loops``: ``"shared"`` (the loops of :func:`shared_loops`, which batches and sweeps run),
+    ``"own"`` (each job's own loop, which ``job.run()`` and tuning trials run) or ``"both"``."""
     global _WARM
-    missing = [(job, loop) for job, loop, key in _distinct_loops(jobs) if not is_cached(key)]
+    missing = [(job, loop) for job, loop, key in _distinct_loops(jobs, loops) if not is_cached(key)]
     workers = default_workers() if workers is None else workers
     _WARM = missing
     try:

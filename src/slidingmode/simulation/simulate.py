@@ -191,6 +191,8 @@ class Loop:
         and on ``n`` and ``nz`` (the law order is canonical, so the result does not depend on
         the order of ``loops``)."""
         loops = list(loops)
+        if not loops or not all(isinstance(lp, Loop) for lp in loops):
+            raise ParameterError(f"Loop.union needs at least one Loop, got {loops!r}")
         first = loops[0]
         for other in loops[1:]:
             if other.merge_key() != first.merge_key():
@@ -286,6 +288,8 @@ def simulate(
     own = Loop.of(plant, nominal, controller, reference, observer)
     if loop is None:
         loop = own
+    elif not isinstance(loop, Loop):
+        raise ParameterError(f"loop must be a slidingmode.simulation.Loop or None, got {type(loop).__name__}")
     elif not loop.covers(own):
         raise ParameterError("loop does not hold this run's components (build it with Loop.union of this run's "
                              "Loop.of)")

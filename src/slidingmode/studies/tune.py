@@ -245,7 +245,7 @@ def run_tune(sc, cid: str, trials: int, out: str | Path, storage: str | None = N
     stop = threading.Event()
     beat = threading.Thread(target=_heartbeats, args=(db, alive, stop), daemon=True)
     beat.start()
-    compile_missing(setup_jobs[:1], 1)  # gains are run-time parameters: every trial runs this loop
+    compile_missing(setup_jobs[:1], 1, loops="own")  # gains are run-time parameters: every trial runs this loop
     try:
         with pool, progress_bar(trials, f"tune {cid}", progress) as advance:
             advance(sum(i in known and known[i].state == Complete for i in range(trials)))
