@@ -2,12 +2,13 @@
 
 The loop's source is generated as a module file whose name is a hash of everything its
 machine code depends on: the kernels it imports, the sizes, the source of every file of this
-package, the numba version and its optimization level (``NUMBA_OPT``; ``NUMBA_OPT=max`` makes
-the paper run about 10 % faster for about 10 % more compile time, ``benchmarks/``). numba's own
-cache checks only the caller's file, so a kernel edited in another file would otherwise be
-served stale; with the hash, an edit anywhere in the
-package gives a new file and a recompile, and an unchanged package hits the cache in every
-process (``shared/specs/engine.md`` lists the alternatives that do not).
+package, the numba version and its optimization level (``NUMBA_OPT``: a loop compiled at
+another level is not served from the cache; ``NUMBA_OPT=max`` costs about 10 % more compile
+time and measured no faster within this host's noise). numba's own cache checks only the
+caller's file, so a kernel edited in another file would otherwise be served stale; with the
+hash, an edit anywhere in the package gives a new file and a recompile, and an unchanged
+package hits the cache in every process (``shared/specs/engine.md`` lists the alternatives that
+do not).
 
 The component kernels themselves are deliberately *not* ``cache=True``: with ``forceinline``
 the loop links their compiled code, and numba's per-function cache checks only the file of the
