@@ -4,6 +4,7 @@ Reproduces and extends C. Sun, "Robust Finite Time Tracking Control for Robotic 
 Based on Nonsingular Fast Terminal Sliding Mode", IJCAS 20(10), 2022.
 """
 
+from slidingmode import _jit  # noqa: F401  (first: an LLVM setting for everything compiled below)
 from slidingmode._validate import ParameterError
 from slidingmode.control import NFTSMC, BoundaryLayerSat, Fraction, NFTSManifold, RobustSat, Sign, Tanh, ZeroTorque
 from slidingmode.observers import NDOB, NoObserver

@@ -2,13 +2,12 @@
 
 The loop's source is generated as a module file whose name is a hash of everything its
 machine code depends on: the kernels it imports, the sizes, the source of every file of this
-package, the numba version and its optimization level (``NUMBA_OPT``: a loop compiled at
-another level is not served from the cache; ``NUMBA_OPT=max`` costs about 10 % more compile
-time and measured no faster within this host's noise). numba's own cache checks only the
-caller's file, so a kernel edited in another file would otherwise be served stale; with the
-hash, an edit anywhere in the package gives a new file and a recompile, and an unchanged
-package hits the cache in every process (``shared/specs/engine.md`` lists the alternatives that
-do not).
+package, the numba version, its optimization level (``NUMBA_OPT``; ``NUMBA_OPT=max`` costs
+about 10 % more compile time and measured no faster within this host's noise) and the
+unrolling setting of :mod:`slidingmode._jit`. numba's own cache checks only the caller's file,
+so a kernel edited in another file would otherwise be served stale; with the hash, an edit
+anywhere in the package gives a new file and a recompile, and an unchanged package hits the
+cache in every process (``shared/specs/engine.md`` lists the alternatives that do not).
 
 The component kernels themselves are deliberately *not* ``cache=True``: with ``forceinline``
 the loop links their compiled code, and numba's per-function cache checks only the file of the
@@ -30,6 +29,7 @@ from pathlib import Path
 
 import numba
 
+from slidingmode import _jit
 from slidingmode.simulation import _template
 
 _LOCK = threading.Lock()
@@ -82,8 +82,8 @@ def loop_source(loop) -> tuple[str, str]:
     refs = {alias: _ref(k) for alias, k in loop.kernels}
     refs.update({f"control_law_{i}": _ref(k) for i, k in enumerate(loop.laws)})
     imports = "\n".join(f"from {mod} import {name} as {alias}" for alias, (mod, name) in refs.items())
-    spec = repr((refs, n, nz, nc, ws, package_digest(), numba.__version__, str(numba.config.OPT), _template.HEADER,
-                 _template.BODY))
+    spec = repr((refs, n, nz, nc, ws, package_digest(), numba.__version__, str(numba.config.OPT),
+                 _jit.RUNTIME_UNROLL, _template.HEADER, _template.BODY))
     key = hashlib.sha256(spec.encode()).hexdigest()[:24]
     src = (_template.HEADER.format(key=key, imports=imports, n=n, nz=nz, nc=nc, ws=ws) + _law_dispatch(len(loop.laws))
            + _template.BODY)
