@@ -1,5 +1,7 @@
 """The analytic arm of eq (47) against independent facts."""
 
+import math
+
 import numpy as np
 
 import slidingmode as sm
@@ -102,6 +104,54 @@ def test_reference_derivatives_are_analytic():
     qr, qdr, qddr = s(0.7)
     np.testing.assert_allclose([qr[0], qdr[0], qddr[0]],
                                [1 + 2 * np.sin(2.1 + 0.5), 6 * np.cos(2.6), -18 * np.sin(2.6)], rtol=1e-14)
+
+
+def test_shared_rates_and_frequencies_are_evaluated_once_and_sum_as_written():
+    """The kernels group exponential rates and (omega, phase) pairs across joints, so each
+    distinct exp or sin is one call; the sums must equal the terms added one by one as written
+    (bit-equal when each joint lists shared terms in the same order, else to rounding)."""
+    from slidingmode.plants import SinusoidalDisturbance, SinusoidTerm
+
+    def by_terms(joint, t):  # the reference of one joint, term by term, in NumPy
+        x = joint.offset + sum(c * np.exp(-r * t) for c, r in joint.exponentials)
+        xd = sum(-r * c * np.exp(-r * t) for c, r in joint.exponentials)
+        xdd = sum(r * r * c * np.exp(-r * t) for c, r in joint.exponentials)
+        for term in joint.sinusoids:
+            a, w, ph = term[:3]
+            if len(term) == 4:
+                if t < term[3]:
+                    continue
+                arg = w * (t - term[3]) + ph
+                x += a * (np.sin(arg) - np.sin(ph))
+            else:
+                arg = w * t + ph
+                x += a * np.sin(arg)
+            xd += a * w * np.cos(arg)
+            xdd -= a * w * w * np.sin(arg)
+        return x, xd, xdd
+
+    ref = sm.Reference((
+        sm.JointReference(0.5, ((1.0, 2.0), (-0.3, 0.5)), ((0.2, 3.0, 0.1),)),
+        sm.JointReference(-1.0, ((0.7, 0.5), (0.4, 2.0), (0.1, 7.0)), ((0.3, 1.0, -np.pi / 2, 0.4),)),
+        sm.JointReference(2.0),
+    ))
+    assert ref.pack()[3] == 3  # three distinct rates among five exponentials
+    for t in (0.0, 0.25, 1.3, 4.0):
+        got = ref(t)
+        for i, joint in enumerate(ref.joints):
+            np.testing.assert_allclose([got[0][i], got[1][i], got[2][i]], by_terms(joint, t), rtol=1e-14, atol=1e-15)
+    paper = sm.Reference.sun2022()
+    assert paper.pack()[2] == 2  # e^-t and e^-4t, each for both joints
+    for t in (0.0, 0.3, 2.0):  # same order on both joints: bit-equal to the sum as written (libm's exp)
+        assert paper(t)[0][0] == 1.25 + -1.4 * math.exp(-1.0 * t) + 0.35 * math.exp(-4.0 * t)
+    w = 200 * np.pi
+    d = SinusoidalDisturbance((SinusoidTerm(1, 0.5, w), SinusoidTerm(1, 2.0, 1.0), SinusoidTerm(2, 0.5, w),
+                               SinusoidTerm(2, 1.0, 2.0, np.pi / 2), SinusoidTerm(3, 0.2, w, 0.3)))
+    assert d.pack()[0] == 4  # (w, 0) is shared by joints 1 and 2; (w, 0.3) is not the same sin
+    for t in (0.0, 0.0123, 3.7):
+        expect = [0.5 * np.sin(w * t) + 2.0 * np.sin(t), 0.5 * np.sin(w * t) + np.sin(2 * t + np.pi / 2),
+                  0.2 * np.sin(w * t + 0.3)]
+        np.testing.assert_allclose(d(t, 3), expect, rtol=1e-13, atol=1e-15)
 
 
 def test_mass_matrices_of_a_stack_equal_one_by_one(rng):

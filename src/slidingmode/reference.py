@@ -26,24 +26,33 @@ from slidingmode._validate import ParameterError, nonnegative, positive, scalar
 def exp_sine_reference(t, p, qr, qdr, qddr):
     """Evaluate the reference and its derivatives at ``t``.
 
-    ``p`` layout, per joint in order: ``offset, n_exp, (c, r) * n_exp, n_sin, (a, w, phi, t_on,
-    gated) * n_sin, has_quintic, [q_end, t_start, duration]``.
+    ``p`` layout: the joints' offsets (n); the exponentials of all joints grouped by rate,
+    ``n_rates, (r, n_terms, (joint, c) * n_terms) * n_rates`` (one ``exp`` per distinct rate: the
+    paper's reference takes 2 calls instead of 4); then per joint in order: ``n_sin, (a, w, phi,
+    t_on, gated) * n_sin, has_quintic, [q_end, t_start, duration, offset]``.
     """
-    k = 0
-    for i in range(qr.shape[0]):
-        x = p[k]
-        xd = 0.0
-        xdd = 0.0
+    n = qr.shape[0]
+    for i in range(n):
+        qr[i] = p[i]
+        qdr[i] = 0.0
+        qddr[i] = 0.0
+    k = n + 1
+    for _ in range(int(p[n])):
+        r = p[k]
+        e = math.exp(-r * t)
         m = int(p[k + 1])
         k += 2
         for _ in range(m):
-            c = p[k]
-            r = p[k + 1]
-            ex = c * math.exp(-r * t)
-            x += ex
-            xd -= r * ex
-            xdd += r * r * ex
+            j = int(p[k])
+            ex = p[k + 1] * e
+            qr[j] += ex
+            qdr[j] -= r * ex
+            qddr[j] += r * r * ex
             k += 2
+    for i in range(n):
+        x = qr[i]
+        xd = qdr[i]
+        xdd = qddr[i]
         m = int(p[k])
         k += 1
         for _ in range(m):
@@ -150,11 +159,20 @@ class Reference:
         return len(self.joints)
 
     def pack(self) -> np.ndarray:
-        p: list[float] = []
-        for j in self.joints:
-            p += [j.offset, float(len(j.exponentials))]
+        """The kernel's layout; exponentials are grouped by rate in order of first appearance
+        (each joint's sum keeps its terms' order unless joints list shared rates in different
+        orders, which can change the last bit)."""
+        p: list[float] = [j.offset for j in self.joints]
+        groups: dict[float, list[tuple[float, float]]] = {}
+        for i, j in enumerate(self.joints):
             for c, r in j.exponentials:
-                p += [c, r]
+                groups.setdefault(r, []).append((float(i), c))
+        p.append(float(len(groups)))
+        for r, members in groups.items():
+            p += [r, float(len(members))]
+            for joint, c in members:
+                p += [joint, c]
+        for j in self.joints:
             p.append(float(len(j.sinusoids)))
             for term in j.sinusoids:
                 gated = len(term) == 4

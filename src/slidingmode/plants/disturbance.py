@@ -13,16 +13,22 @@ from slidingmode._validate import ParameterError, nonnegative, scalar
 
 @njit(forceinline=True)
 def sinusoid_sum(t, p, d):
-    """``d_i(t) = sum_k a_k sin(w_k t + phi_k)`` over the terms of joint ``i``.
+    """``d_j = sum of amplitude * sin(omega t + phase)`` over the terms on joint ``j`` (eq 49).
 
-    ``p = (n_terms, [joint, a, w, phi] * n_terms)``; joints are 0-based here.
+    ``p = (n_groups, [omega, phase, n_terms, (joint, amplitude) * n_terms] * n_groups)``, joints
+    0-based: terms with the same ``(omega, phase)`` share one ``sin`` (eq 49's 100 Hz term acts
+    on both joints, so the paper's disturbance takes 3 calls instead of 4).
     """
     for i in range(d.shape[0]):
         d[i] = 0.0
-    m = int(p[0])
-    for k in range(m):
-        j = int(p[1 + 4 * k])
-        d[j] += p[2 + 4 * k] * math.sin(p[3 + 4 * k] * t + p[4 + 4 * k])
+    k = 1
+    for _ in range(int(p[0])):
+        sn = math.sin(p[k] * t + p[k + 1])
+        m = int(p[k + 2])
+        k += 3
+        for _ in range(m):
+            d[int(p[k])] += p[k + 1] * sn
+            k += 2
 
 
 @dataclass(frozen=True)
@@ -59,9 +65,17 @@ class SinusoidalDisturbance:
                 raise ParameterError(f"disturbance term joint must be <= {n} (the arm has {n} joints), got {t.joint}")
 
     def pack(self) -> np.ndarray:
-        p = [float(len(self.terms))]
+        """The kernel's layout: terms grouped by ``(omega, phase)`` in order of first appearance
+        (each joint's sum keeps its terms' order unless joints list shared frequencies in
+        different orders, which can change the last bit)."""
+        groups: dict[tuple[float, float], list[tuple[float, float]]] = {}
         for t in self.terms:
-            p += [float(t.joint - 1), t.amplitude, t.omega, t.phase]
+            groups.setdefault((t.omega, t.phase), []).append((float(t.joint - 1), t.amplitude))
+        p = [float(len(groups))]
+        for (w, ph), members in groups.items():
+            p += [w, ph, float(len(members))]
+            for joint, a in members:
+                p += [joint, a]
         return np.array(p, dtype=np.float64)
 
     def __call__(self, t: float, n: int) -> np.ndarray:
