@@ -6,8 +6,8 @@ the hand-written monolithic numba loop of the same benchmark (``_mono_sun2022.py
 folded, scalars in registers; issue 4's stand-in for hand-written C, which it matches within a
 few % per ``shared/specs/engine.md``), and the same closed loop written as a plain Python +
 NumPy loop (what a user would write first), timed on a short horizon and scaled per step. Also
-the cost of logging at 1 ms (against logging only the ends, interleaved runs) and
-`slidingmode reproduce sun2022` end to end (warm cache).
+the cost of logging at 1 ms (against logging only the ends, interleaved runs).
+``bench_reproduce.py`` times `slidingmode reproduce sun2022` cold and warm on a fresh clone.
 
     python benchmarks/bench_paper_run.py [--repeat 10]
 """
@@ -16,9 +16,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import subprocess
-import sys
-import tempfile
 import time
 from dataclasses import replace
 
@@ -123,18 +120,12 @@ def main():
     t = time.perf_counter()
     np_steps = numpy_loop(sc, spec, 0.05)
     np_per_step = (time.perf_counter() - t) / np_steps
-    with tempfile.TemporaryDirectory() as d:
-        t = time.perf_counter()
-        subprocess.run([sys.executable, "-m", "slidingmode.cli", "reproduce", "sun2022", "--out", d],
-                       check=True, capture_output=True)
-        reproduce = time.perf_counter() - t
     res = {
         "seconds_min": min(times), "seconds_median": float(np.median(times)), "steps": steps,
         "sim_seconds": sc.horizon, "first_call_seconds": first_call,
         "real_time_factor": sc.horizon / min(times), "steps_per_second": steps / min(times),
         "monolith_seconds_min": min(mono), "ratio_to_monolith": min(times) / min(mono),
         "numpy_loop_seconds_per_step": np_per_step, "speedup_vs_numpy_loop": np_per_step * steps / min(times),
-        "reproduce_seconds": reproduce,
         "unlogged_seconds_min": min(unlogged), "logging_overhead": min(times) / min(unlogged) - 1.0,
     }
     if args.json:
