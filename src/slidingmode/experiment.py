@@ -228,15 +228,18 @@ def write_outputs(run: ScenarioRun, out: str | Path, figures: bool = True) -> di
     paths["report"] = out / "report.md"
     write_text(paths["report"], render(run, run.theory))
     if figures:
-        from slidingmode.plotting import paper_figures
+        from slidingmode.plotting import figure_sets
         from slidingmode.simulation.batch import default_workers
 
         ran = list(run.results)
         main = [c for c in run.scenario.figure_controllers if c in ran] or ran
-        w = default_workers()
-        paths.update(paper_figures(run, out, main, workers=w))
+        sets = [(out, main)]
         if set(ran) - set(main):
             ext = out / "extended"
             ext.mkdir(exist_ok=True)
-            paths.update({f"extended/{k}": v for k, v in paper_figures(run, ext, ran, workers=w).items()})
+            sets.append((ext, ran))
+        drawn = figure_sets(run, sets, workers=default_workers())
+        paths.update(drawn[0])
+        if len(drawn) > 1:
+            paths.update({f"extended/{k}": v for k, v in drawn[1].items()})
     return paths

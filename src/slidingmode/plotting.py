@@ -84,8 +84,10 @@ def figure(run, key: str, controllers: list[str] | None = None):
                 ins.plot(*envelope(r.t[m], getattr(r, name)[m, j]), lw=0.8)
             ins.axvline(te, color="0.5", ls=":", lw=1)
             ins.tick_params(labelsize=7)
-            ins.set_title(f"after t = {te:g} s", fontsize=7)
-    axes[0].set_title(f"{title} ({run.scenario.name})")
+            ins.set_title(f"after t = {te:g} s", fontsize=7, y=1.0)
+    # y = 1.0: a fixed title position (nothing sits above the top panel); matplotlib's automatic
+    # placement measures every tick label first, about 7 % of drawing a figure
+    axes[0].set_title(f"{title} ({run.scenario.name})", y=1.0)
     axes[0].legend(fontsize=7, loc="upper left")
     axes[-1].set_xlabel("t (s)")
     return fig, axes
@@ -94,8 +96,10 @@ def figure(run, key: str, controllers: list[str] | None = None):
 _JOB: tuple = ()
 
 
-def _draw(key: str) -> dict[str, Path]:
-    run, out, controllers, formats = _JOB
+def _draw(task: tuple[int, str]) -> dict[str, Path]:
+    run, sets, formats = _JOB
+    which, key = task
+    out, controllers = sets[which]
     fig, _ = figure(run, key, controllers)
     paths = {}
     for ext in formats:
@@ -107,17 +111,29 @@ def _draw(key: str) -> dict[str, Path]:
     return paths
 
 
-def paper_figures(run, out: str | Path, controllers: list[str] | None = None, formats=("png", "pdf"),
-                  workers: int = 1) -> dict[str, Path]:
-    """Write Figs 2-7 as ``out/figK.{png,pdf}``; ``workers > 1`` draws them in forked processes."""
+def figure_sets(run, sets, formats=("png", "pdf"), workers: int = 1) -> list[dict[str, Path]]:
+    """Write Figs 2-7 once per ``(out, controllers)`` in ``sets`` as ``out/figK.{png,pdf}``, all
+    in one pool of ``workers`` forked processes (one figure per task, so the sets share the
+    cores); returns the paths written, one dict per set."""
     global _JOB
-    _JOB = (run, Path(out), controllers, tuple(formats))
+    sets = [(Path(out), controllers) for out, controllers in sets]
+    tasks = [(i, key) for i in range(len(sets)) for key in FIGURES]
+    _JOB = (run, sets, tuple(formats))
     try:
         if workers > 1:
             with multiprocessing.get_context("fork").Pool(workers) as pool:
-                parts = pool.map(_draw, list(FIGURES))
+                parts = pool.map(_draw, tasks)
         else:
-            parts = [_draw(k) for k in FIGURES]
+            parts = [_draw(task) for task in tasks]
     finally:
         _JOB = ()
-    return {k: v for part in parts for k, v in part.items()}
+    out = [{} for _ in sets]
+    for (i, _), part in zip(tasks, parts, strict=True):
+        out[i].update(part)
+    return out
+
+
+def paper_figures(run, out: str | Path, controllers: list[str] | None = None, formats=("png", "pdf"),
+                  workers: int = 1) -> dict[str, Path]:
+    """Write Figs 2-7 as ``out/figK.{png,pdf}``; ``workers > 1`` draws them in forked processes."""
+    return figure_sets(run, [(out, controllers)], formats, workers)[0]
