@@ -31,6 +31,8 @@ def test_scenario_show_then_run_edited_file(tmp_path):
     for name in ("metrics.csv", "scenario.toml", "trajectories.nc", "report.md", *(f"fig{k}.{e}" for k in range(2, 8)
                                                                      for e in ("png", "pdf"))):
         assert (out / name).stat().st_size > 0, name
+    # every controller in extended/, as PNG only
+    assert sorted(p.name for p in (out / "extended").iterdir()) == [f"fig{k}.png" for k in range(2, 8)]
     xr = pytest.importorskip("xarray")
     ds = xr.open_dataset(out / "trajectories.nc")
     assert list(ds.controller.values) == ["rnftsmc", "nftsmc"]

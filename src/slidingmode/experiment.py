@@ -208,7 +208,8 @@ def write_trajectories(run: ScenarioRun, path: Path) -> None:
 
 def write_outputs(run: ScenarioRun, out: str | Path, figures: bool = True) -> dict[str, Path]:
     """Write table1.csv, metrics.csv, scenario.toml, trajectories.nc, report.md and Figs 2-7
-    (png, pdf) of the scenario's figure controllers, and of all controllers in ``extended/``."""
+    (png, pdf) of the scenario's figure controllers, and of all controllers in ``extended/`` (png
+    only: a quarter of the figure time, for figures meant for browsing)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     rows = table1_rows(run)
@@ -233,11 +234,11 @@ def write_outputs(run: ScenarioRun, out: str | Path, figures: bool = True) -> di
 
         ran = list(run.results)
         main = [c for c in run.scenario.figure_controllers if c in ran] or ran
-        sets = [(out, main)]
+        sets = [(out, main, ("png", "pdf"))]
         if set(ran) - set(main):
             ext = out / "extended"
             ext.mkdir(exist_ok=True)
-            sets.append((ext, ran))
+            sets.append((ext, ran, ("png",)))
         drawn = figure_sets(run, sets, workers=default_workers())
         paths.update(drawn[0])
         if len(drawn) > 1:

@@ -97,9 +97,9 @@ _JOB: tuple = ()
 
 
 def _draw(task: tuple[int, str]) -> dict[str, Path]:
-    run, sets, formats = _JOB
+    run, sets = _JOB
     which, key = task
-    out, controllers = sets[which]
+    out, controllers, formats = sets[which]
     fig, _ = figure(run, key, controllers)
     paths = {}
     for ext in formats:
@@ -111,14 +111,14 @@ def _draw(task: tuple[int, str]) -> dict[str, Path]:
     return paths
 
 
-def figure_sets(run, sets, formats=("png", "pdf"), workers: int = 1) -> list[dict[str, Path]]:
-    """Write Figs 2-7 once per ``(out, controllers)`` in ``sets`` as ``out/figK.{png,pdf}``, all
-    in one pool of ``workers`` forked processes (one figure per task, so the sets share the
+def figure_sets(run, sets, workers: int = 1) -> list[dict[str, Path]]:
+    """Write Figs 2-7 once per ``(out, controllers, formats)`` in ``sets`` as ``out/figK.<ext>``,
+    all in one pool of ``workers`` forked processes (one figure per task, so the sets share the
     cores); returns the paths written, one dict per set."""
     global _JOB
-    sets = [(Path(out), controllers) for out, controllers in sets]
+    sets = [(Path(out), controllers, tuple(formats)) for out, controllers, formats in sets]
     tasks = [(i, key) for i in range(len(sets)) for key in FIGURES]
-    _JOB = (run, sets, tuple(formats))
+    _JOB = (run, sets)
     try:
         if workers > 1:
             with multiprocessing.get_context("fork").Pool(workers) as pool:
@@ -136,4 +136,4 @@ def figure_sets(run, sets, formats=("png", "pdf"), workers: int = 1) -> list[dic
 def paper_figures(run, out: str | Path, controllers: list[str] | None = None, formats=("png", "pdf"),
                   workers: int = 1) -> dict[str, Path]:
     """Write Figs 2-7 as ``out/figK.{png,pdf}``; ``workers > 1`` draws them in forked processes."""
-    return figure_sets(run, [(out, controllers)], formats, workers)[0]
+    return figure_sets(run, [(out, controllers, formats)], workers)[0]
