@@ -18,7 +18,7 @@ import numpy as np
 from slidingmode import metrics as mt
 from slidingmode.io import atomic_path, write_text
 from slidingmode.scenario import Scenario, dump_toml, scenario_to_dict
-from slidingmode.simulation import Job, SimulationResult, simulate_many
+from slidingmode.simulation import Job, SimulationResult, compile_missing, simulate_many
 
 
 @dataclass
@@ -58,7 +58,11 @@ def run_scenario(sc: Scenario, controllers: list[str] | None = None, theory: boo
         from slidingmode.theory import theory_jobs
 
         extra = theory_jobs(sc)
-    outs = simulate_many([*jobs, *extra.values()], workers=workers)
+    everything = [*jobs, *extra.values()]
+    if extra:  # while the loop compiles elsewhere, this process compiles the theory's M0 kernel
+        n = sc.nominal.n_joints
+        compile_missing(everything, workers, alongside=lambda: sc.nominal.mass_matrices(np.zeros((1, n))))
+    outs = simulate_many(everything, workers=workers)
     config = scenario_to_dict(sc)
     results = {}
     for spec, r in zip(specs, outs, strict=False):

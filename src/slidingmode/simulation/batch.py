@@ -129,24 +129,34 @@ def _distinct_loops(jobs: Sequence[Job], loops: str = "shared") -> list[tuple[Jo
     return todo
 
 
-def compile_missing(jobs: Sequence[Job], workers: int | None = None, loops: str = "shared") -> int:
+def compile_missing(jobs: Sequence[Job], workers: int | None = None, loops: str = "shared",
+                    alongside: Callable[[], object] | None = None) -> int:
     """Compile every loop ``jobs`` need that the disk cache lacks, in parallel (one loop per
     forked process, each writing its loop to the cache); returns how many were compiled. Other
     processes (pool or Dask workers on this machine) then load the loops instead of compiling.
     ``loops``: ``"shared"`` (the loops of :func:`shared_loops`, which batches and sweeps run),
-    ``"own"`` (each job's own loop, which ``job.run()`` and tuning trials run) or ``"both"``."""
+    ``"own"`` (each job's own loop, which ``job.run()`` and tuning trials run) or ``"both"``.
+    ``alongside``: work for this process while the loops compile elsewhere (e.g. compiling the
+    kernels a report needs on the otherwise idle core); it runs in any case, after the loops
+    if they compile here."""
     global _WARM
     missing = [(job, loop) for job, loop, key in _distinct_loops(jobs, loops) if not is_cached(key)]
     workers = default_workers() if workers is None else workers
     _WARM = missing
     try:
-        if len(missing) > 1 and workers > 1:
+        if missing and workers > 1 and (len(missing) > 1 or alongside is not None):
             ctx = multiprocessing.get_context("fork")
             with ProcessPoolExecutor(max_workers=min(workers, len(missing)), mp_context=ctx) as pool:
-                list(pool.map(_compile_one, range(len(missing))))
+                pending = [pool.submit(_compile_one, i) for i in range(len(missing))]
+                if alongside is not None:
+                    alongside()
+                for f in pending:
+                    f.result()
         else:
             for i in range(len(missing)):
                 _compile_one(i)
+            if alongside is not None:
+                alongside()
     finally:
         _WARM = []
     return len(missing)
