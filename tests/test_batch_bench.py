@@ -86,3 +86,16 @@ def test_shared_loop_gives_each_controller_its_own_loops_result(sun2022, sun2022
 
     with pytest.raises(ValueError, match="loops must be one of"):
         compile_missing(jobs[:1], 1, loops="all")
+
+
+def test_compile_missing_runs_the_alongside_work_once(sun2022, tmp_path, monkeypatch):
+    """``alongside`` runs in this process once, whether the loop compiles in a forked process
+    (an empty cache) or nothing is missing (the second call)."""
+    from slidingmode.simulation import compile_missing
+
+    monkeypatch.setenv("SLIDINGMODE_CACHE_DIR", str(tmp_path))
+    calls = []
+    jobs = _jobs(sun2022, 1, horizon=0.01)
+    assert compile_missing(jobs, 2, alongside=lambda: calls.append("first")) == 1
+    assert compile_missing(jobs, 2, alongside=lambda: calls.append("second")) == 0
+    assert calls == ["first", "second"]
