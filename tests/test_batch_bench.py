@@ -90,12 +90,14 @@ def test_shared_loop_gives_each_controller_its_own_loops_result(sun2022, sun2022
 
 def test_compile_missing_runs_the_alongside_work_once(sun2022, tmp_path, monkeypatch):
     """``alongside`` runs in this process once, whether the loop compiles in a forked process
-    (an empty cache) or nothing is missing (the second call)."""
+    (an empty cache) or nothing is missing (the second call); a loop already loaded in this
+    process but missing on disk is still compiled into the cache."""
     from slidingmode.simulation import compile_missing
 
-    monkeypatch.setenv("SLIDINGMODE_CACHE_DIR", str(tmp_path))
-    calls = []
     jobs = _jobs(sun2022, 1, horizon=0.01)
+    jobs[0].run()  # loaded in this process, from the session's cache
+    monkeypatch.setenv("SLIDINGMODE_CACHE_DIR", str(tmp_path))  # an empty cache: compile_missing must write it
+    calls = []
     assert compile_missing(jobs, 2, alongside=lambda: calls.append("first")) == 1
     assert compile_missing(jobs, 2, alongside=lambda: calls.append("second")) == 0
     assert calls == ["first", "second"]

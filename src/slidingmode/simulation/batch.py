@@ -23,7 +23,7 @@ from dataclasses import dataclass, replace
 
 from slidingmode._validate import ParameterError, integer
 from slidingmode.observers import NoObserver
-from slidingmode.simulation.compose import is_cached, loop_source
+from slidingmode.simulation.compose import forget, is_cached, loop_source
 from slidingmode.simulation.simulate import Loop, SimOptions, SimulationDivergedError, simulate
 
 
@@ -99,6 +99,7 @@ _WARM: list[tuple[Job, Loop]] = []
 
 def _compile_one(i: int) -> bool:
     job, loop = _WARM[i]
+    forget(loop_source(loop)[0])  # the loop is missing on disk: compile it there even if loaded here
     try:
         job.run(loop)
     except SimulationDivergedError:

@@ -95,6 +95,13 @@ def is_cached(key: str) -> bool:
     return any((cache_dir() / "__pycache__").glob(f"loop_{key}.run-*.nbc"))
 
 
+def forget(key: str) -> None:
+    """Drop the loop ``key`` from this process's memory, so the next :func:`compiled_loop`
+    loads it from the disk cache or, if it is not there, compiles it and writes it there."""
+    with _LOCK:
+        _LOADED.pop(key, None)
+
+
 def compiled_loop(loop):
     """The ``run`` dispatcher of the generated module of ``loop`` (written once, atomically)."""
     key, src = loop_source(loop)
