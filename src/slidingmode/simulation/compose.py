@@ -55,7 +55,8 @@ def package_digest() -> str:
     return h.hexdigest()
 
 
-def _ref(kernel) -> tuple[str, str]:
+def kernel_name(kernel) -> tuple[str, str]:
+    """A kernel's ``(module, qualname)``: what names it in a loop's source and cache key."""
     func = getattr(kernel, "py_func", kernel)
     return func.__module__, func.__qualname__
 
@@ -79,8 +80,8 @@ def loop_source(loop) -> tuple[str, str]:
     A loop with several laws picks one per run by its index (``run``'s ``law``), so runs of
     several controllers on one plant share one compiled loop."""
     n, nz, nc, ws = loop.sizes
-    refs = {alias: _ref(k) for alias, k in loop.kernels}
-    refs.update({f"control_law_{i}": _ref(k) for i, k in enumerate(loop.laws)})
+    refs = {alias: kernel_name(k) for alias, k in loop.kernels}
+    refs.update({f"control_law_{i}": kernel_name(k) for i, k in enumerate(loop.laws)})
     imports = "\n".join(f"from {mod} import {name} as {alias}" for alias, (mod, name) in refs.items())
     spec = repr((refs, n, nz, nc, ws, package_digest(), numba.__version__, str(numba.config.OPT),
                  _jit.RUNTIME_UNROLL, _template.HEADER, _template.BODY))

@@ -12,7 +12,7 @@ from slidingmode._validate import ParameterError, integer, joint_vector, nonnega
 from slidingmode.observers import NoObserver
 from slidingmode.plants.true_plant import TruePlant
 from slidingmode.reference import Reference
-from slidingmode.simulation.compose import compiled_loop
+from slidingmode.simulation.compose import compiled_loop, kernel_name
 
 METHODS = {"rk4": 0, "euler": 1}
 
@@ -197,7 +197,7 @@ class Loop:
         for other in loops[1:]:
             if other.merge_key() != first.merge_key():
                 raise ParameterError("only loops that differ in the control law alone can be merged")
-        laws = {_kernel_name(law): law for lp in loops for law in lp.laws}
+        laws = {kernel_name(law): law for lp in loops for law in lp.laws}
         laws = [laws[name] for name in sorted(laws)]
         nc = max(lp.sizes[2] for lp in loops)
         ws = max(lp.sizes[3] for lp in loops)
@@ -205,30 +205,25 @@ class Loop:
 
     def merge_key(self) -> tuple:
         """Loops with equal merge keys can be merged by :meth:`union`."""
-        return tuple((alias, _kernel_name(k)) for alias, k in self.kernels), self.sizes[:2]
+        return tuple((alias, kernel_name(k)) for alias, k in self.kernels), self.sizes[:2]
 
     def law_index(self, controller) -> int:
-        names = [_kernel_name(law) for law in self.laws]
+        names = [kernel_name(law) for law in self.laws]
         try:
-            return names.index(_kernel_name(controller.kernel))
+            return names.index(kernel_name(controller.kernel))
         except ValueError:
             raise ParameterError(f"this loop has no kernel for the law of {type(controller).__name__}") from None
 
     def covers(self, own: Loop) -> bool:
         """Whether this loop can run a simulation whose own loop is ``own``."""
         return (own.merge_key() == self.merge_key()
-                and _kernel_name(own.laws[0]) in [_kernel_name(law) for law in self.laws]
+                and kernel_name(own.laws[0]) in [kernel_name(law) for law in self.laws]
                 and own.sizes[2] <= self.sizes[2] and own.sizes[3] <= self.sizes[3])
 
 
 def _unbound(kernel):
     """The kernel itself: a dispatcher read through an instance attribute is a bound method."""
     return getattr(kernel, "__func__", kernel)
-
-
-def _kernel_name(kernel) -> tuple[str, str]:
-    func = getattr(kernel, "py_func", kernel)
-    return func.__module__, func.__qualname__
 
 
 def check_run(plant, nominal, controller, reference, observer, q0, qd0, horizon, options: SimOptions):
