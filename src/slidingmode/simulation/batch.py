@@ -184,15 +184,13 @@ def simulate_many(jobs: Sequence[Job], *, workers: int | None = None, reduce: Ca
     """
     global _JOBS, _LOOPS, _REDUCE, _ERRORS
     jobs = list(jobs)
-    for i, job in enumerate(jobs):
-        if not isinstance(job, Job):
-            raise ParameterError(f"jobs[{i}] must be a slidingmode.simulation.Job, got {type(job).__name__}")
+    loops = shared_loops(jobs)  # checks every job first
     if errors not in ("raise", "return"):
         raise ParameterError(f"errors must be 'raise' or 'return', got {errors!r}")
     workers = default_workers() if workers is None else workers
     integer("workers", workers, 1)
     workers = min(workers, max(len(jobs), 1))
-    _JOBS, _LOOPS, _REDUCE, _ERRORS = jobs, shared_loops(jobs), reduce, errors
+    _JOBS, _LOOPS, _REDUCE, _ERRORS = jobs, loops, reduce, errors
     try:
         if workers == 1 or len(jobs) <= 1:
             return [_run_one(i) for i in range(len(jobs))]
