@@ -62,6 +62,16 @@ def _cholesky_solve(M, b, out):
 
 
 @njit(forceinline=True)
+def forward_solve(M, h, taud, fr, qdd):
+    """Eq (1) for the acceleration: ``M qdd = taud - h - fr`` (``h = C qd + G``, ``taud`` the
+    control torque plus the disturbance, ``fr`` friction) by :func:`solve_spd`; ``h`` is
+    overwritten with the right-hand side."""
+    for i in range(h.shape[0]):
+        h[i] = taud[i] - h[i] - fr[i]
+    solve_spd(M, h, qdd)
+
+
+@njit(forceinline=True)
 def matvec(M, v, out):
     """``out = M @ v`` for a small dense matrix (``v`` may be longer: a scratch buffer's head)."""
     n = out.shape[0]

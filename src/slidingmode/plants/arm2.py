@@ -13,7 +13,7 @@ import numpy as np
 from numba import njit
 
 from slidingmode._validate import ParameterError, positive, scalar
-from slidingmode.linalg import solve_spd
+from slidingmode.linalg import forward_solve
 from slidingmode.plants.joints import trig, trigs
 
 
@@ -50,13 +50,10 @@ def arm2_dynamics(q, cs, qd, p, M, h):
 
 @njit(forceinline=True)
 def arm2_forward(q, cs, qd, taud, fr, p, M, h, qdd):
-    """The true plant's forward dynamics, eq (1): ``M qdd = taud - h - fr`` (``taud``: control
-    torque plus disturbance, ``fr``: friction), by a Cholesky solve of eq (47)'s ``M``; ``h`` is
-    overwritten with the right-hand side."""
+    """The true plant's forward dynamics: eq (47)'s ``M`` and ``h``, then eq (1) solved for
+    ``qdd`` (:func:`~slidingmode.linalg.forward_solve`; the 2x2 solve is closed-form)."""
     arm2_dynamics(q, cs, qd, p, M, h)
-    for i in range(2):
-        h[i] = taud[i] - h[i] - fr[i]
-    solve_spd(M, h, qdd)
+    forward_solve(M, h, taud, fr, qdd)
 
 
 @njit(cache=True)  # safe to cache: the kernel it inlines lives in this file

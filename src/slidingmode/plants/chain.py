@@ -21,7 +21,7 @@ import numpy as np
 from numba import njit
 
 from slidingmode._validate import ParameterError, nonnegative, positive
-from slidingmode.linalg import solve_spd
+from slidingmode.linalg import forward_solve
 from slidingmode.plants.joints import trig, trigs
 
 JOINT_SIZE = 29  # R0 (9, row-major), p (3), axis (3), mass, com (3), inertia about the com (9), armature
@@ -389,9 +389,7 @@ def chain_forward_crba(q, cs, qd, taud, fr, p, M, h, qdd):
     at 6-7 joints within measurement noise (``benchmarks/bench_chain.py``). ``h`` is overwritten
     with the right-hand side."""
     chain_dynamics(q, cs, qd, p, M, h)
-    for i in range(q.shape[0]):
-        h[i] = taud[i] - h[i] - fr[i]
-    solve_spd(M, h, qdd)
+    forward_solve(M, h, taud, fr, qdd)
 
 
 FORWARD = {"aba": chain_forward, "crba": chain_forward_crba}
