@@ -35,7 +35,7 @@ from slidingmode.io import write_text
 from slidingmode.scenario import load_scenario
 from slidingmode.simulation import compile_missing
 from slidingmode.studies.cluster import TaskPool
-from slidingmode.studies.sweep import draw_sample, perturbed_jobs, run_sweep, t95
+from slidingmode.studies.sweep import ci95_half, draw_sample, perturbed_jobs, run_sweep
 from slidingmode.studies.tune import SPACES, run_tune, tuned_spec
 
 # name -> (what it is, SimOptions changes)
@@ -56,7 +56,7 @@ GAINS = {"tuned": "", "paper": "_paper"}  # which gains the claim is checked wit
 
 def _mean_ci(x: np.ndarray) -> tuple[float, float]:
     """The mean and the half-width of its 95 % Student t interval."""
-    return float(x.mean()), t95(x.size) * float(x.std(ddof=1)) / math.sqrt(x.size) if x.size > 1 else math.nan
+    return float(x.mean()), ci95_half(x)
 
 
 def rank_table(runs, condition: str):

@@ -307,11 +307,12 @@ def run_sweep(sc, samples: int, seed: int, out: str | Path, workers: int | None 
     return paths
 
 
-def t95(n: int) -> float:
-    """The 97.5 % quantile of Student's t with n - 1 degrees of freedom (a 95 % interval of a mean)."""
+def ci95_half(x: np.ndarray) -> float:
+    """The half-width of the 95 % Student t interval of the mean of ``x`` (NaN below 2 values)."""
     from scipy.stats import t
 
-    return float(t.ppf(0.975, n - 1)) if n > 1 else math.nan
+    n = x.size
+    return float(t.ppf(0.975, n - 1)) * float(x.std(ddof=1)) / math.sqrt(n) if n > 1 else math.nan
 
 
 def summary(runs) -> pd.DataFrame:  # noqa: F821
@@ -330,7 +331,7 @@ def summary(runs) -> pd.DataFrame:  # noqa: F821
             if x.size == 0:
                 continue
             sd = float(x.std(ddof=1)) if x.size > 1 else math.nan
-            half = t95(x.size) * sd / math.sqrt(x.size) if x.size > 1 else math.nan
+            half = ci95_half(x)
             q = np.quantile(x, [0.05, 0.25, 0.5, 0.75, 0.95])
             out.append({"controller": cid, "metric": c, "n": int(x.size), "mean": float(x.mean()), "sd": sd,
                         "q05": q[0], "q25": q[1], "median": q[2], "q75": q[3], "q95": q[4],
