@@ -1,6 +1,7 @@
 """Batches (simulate_many) and the bench command."""
 
 import json
+import multiprocessing
 import subprocess
 import sys
 
@@ -101,3 +102,20 @@ def test_compile_missing_runs_the_alongside_work_once(sun2022, tmp_path, monkeyp
     assert compile_missing(jobs, 2, alongside=lambda: calls.append("first")) == 1
     assert compile_missing(jobs, 2, alongside=lambda: calls.append("second")) == 0
     assert calls == ["first", "second"]
+
+
+def test_simulate_many_runs_the_alongside_work_while_the_workers_run(sun2022):
+    """``alongside`` runs once in this process, in the pool's lifetime with workers and after
+    the jobs without; it changes no result. The parent's warm-up before forking loads the loop
+    with a run of one log interval, which must not change the results either."""
+    import os
+
+    jobs = _jobs(sun2022, 4, horizon=0.2)
+    seen = []
+    two = simulate_many(jobs, workers=2, reduce=metrics.iae,
+                        alongside=lambda: seen.append((os.getpid(), len(multiprocessing.active_children()))))
+    one = simulate_many(jobs, workers=1, reduce=metrics.iae, alongside=lambda: seen.append((os.getpid(), None)))
+    assert [pid for pid, _ in seen] == [os.getpid()] * 2
+    assert seen[0][1] == 2  # both workers were alive while it ran
+    assert np.array_equal(np.array(one), np.array(two))
+    assert np.array_equal(np.array(two), np.array([metrics.iae(j.run()) for j in jobs]))

@@ -168,19 +168,23 @@ def _warm(jobs: Sequence[Job], workers: int) -> None:
     are compiled in parallel first (:func:`compile_missing`), then this process loads them all."""
     compile_missing(jobs, workers)
     for job, loop, _ in _distinct_loops(jobs):
+        # one log interval is enough to load the loop: the horizon is not part of its key
+        short = replace(job, horizon=(job.options or SimOptions()).log_interval)
         try:
-            job.run(loop)
+            short.run(loop)
         except SimulationDivergedError:
             pass
 
 
 def simulate_many(jobs: Sequence[Job], *, workers: int | None = None, reduce: Callable | None = None,
-                  errors: str = "raise") -> list:
+                  errors: str = "raise", alongside: Callable[[], object] | None = None) -> list:
     """Run every job; return ``reduce(result)`` (or the result) per job, in job order.
 
     ``workers``: processes (default: the cores available; 1 runs in this process, no pool).
     ``errors``: ``"raise"`` (default) re-raises the first divergence; ``"return"`` puts the
     :class:`SimulationDivergedError` in that job's place.
+    ``alongside``: work for this process while the workers run (e.g. ``reproduce`` loads its
+    plotting there); it runs in any case, after the jobs if they run here.
     """
     global _JOBS, _LOOPS, _REDUCE, _ERRORS
     jobs = list(jobs)
@@ -193,11 +197,18 @@ def simulate_many(jobs: Sequence[Job], *, workers: int | None = None, reduce: Ca
     _JOBS, _LOOPS, _REDUCE, _ERRORS = jobs, loops, reduce, errors
     try:
         if workers == 1 or len(jobs) <= 1:
-            return [_run_one(i) for i in range(len(jobs))]
+            outs = [_run_one(i) for i in range(len(jobs))]
+            if alongside is not None:
+                alongside()
+            return outs
         _warm(jobs, workers)
         ctx = multiprocessing.get_context("fork")  # workers inherit the jobs and the compiled loops
         with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
             chunk = max(1, len(jobs) // (4 * workers))
-            return list(pool.map(_run_one, range(len(jobs)), chunksize=chunk))
+            # map submits every job (and forks every worker) before it returns
+            outs = pool.map(_run_one, range(len(jobs)), chunksize=chunk)
+            if alongside is not None:
+                alongside()
+            return list(outs)
     finally:
         _JOBS, _LOOPS, _REDUCE, _ERRORS = (), (), None, "raise"
