@@ -7,7 +7,9 @@ full log while a 20 s run at 1 ms draws ~4 000 points per line instead of 20 001
 
 from __future__ import annotations
 
+import io
 import multiprocessing
+from collections.abc import Callable
 from pathlib import Path
 
 import matplotlib
@@ -46,85 +48,162 @@ def envelope(t: np.ndarray, y: np.ndarray, max_points: int = 4000) -> tuple[np.n
     return t[keep], y[keep]
 
 
-def figure(run, key: str, controllers: list[str] | None = None):
-    """Draw one of the paper's Figs 2-7; returns ``(fig, axes)``."""
-    title, name, ylabel, with_ref = FIGURES[key]
-    ids = controllers or list(run.results)
-    first = run.results[ids[0]]
-    n = first.n_joints
-    events = [e.time for e in run.scenario.plant.events]
-    fig, axes = plt.subplots(n, 1, figsize=(7.0, 2.6 * n), sharex=True)
-    fig.subplots_adjust(left=0.11, right=0.98, top=0.94, bottom=0.09, hspace=0.12)
-    axes = [axes] if n == 1 else list(axes)
-    for j, ax in enumerate(axes):
-        if with_ref:
-            ref = first.q_ref if name == "q" else first.qd_ref
-            ax.plot(*envelope(first.t, ref[:, j]), "k--", lw=1.2, label="reference")
-        for cid in ids:
-            r = run.results[cid]
-            ax.plot(*envelope(r.t, getattr(r, name)[:, j]), lw=0.9, label=r.config.get("label", cid))
-        for te in events:
-            ax.axvline(te, color="0.5", ls=":", lw=1)
-        if name == "tau":  # initial peaks (up to 1e3-1e4 N m for some laws) would flatten everything else
-            late = [getattr(run.results[c], name)[run.results[c].t >= CLIP_AFTER, j] for c in ids]
-            lo, hi = min(v.min() for v in late), max(v.max() for v in late)
-            pad = 0.1 * (hi - lo) or 1.0
-            ax.set_ylim(lo - pad, hi + pad)
-            ax.text(0.01, 0.02, f"y range of t >= {CLIP_AFTER:g} s; peaks: max_abs_torque in metrics.csv",
-                    transform=ax.transAxes, fontsize=6, color="0.4")
-        ax.set_ylabel(ylabel % (j + 1))
-        ax.grid(alpha=0.3)
-        if events and not with_ref:
-            # inset: the response to the first event (the load step), where the paper's detail is
-            te = events[0]
-            ins = ax.inset_axes([0.55, 0.45, 0.42, 0.5])
+class Canvas:
+    """One figure laid out for Figs 2-7 of an ``n``-joint run: a panel per joint (shared time
+    axis) and, where a figure has one, an inset per panel. :meth:`draw` fills it with one of the
+    figures and can be called again for the next: the axes and their ticks are built once, which
+    is about a fifth of drawing a figure."""
+
+    def __init__(self, n: int):
+        self.fig, axes = plt.subplots(n, 1, figsize=(7.0, 2.6 * n), sharex=True)
+        self.fig.subplots_adjust(left=0.11, right=0.98, top=0.94, bottom=0.09, hspace=0.12)
+        self.axes = [axes] if n == 1 else list(axes)
+        self.insets: list = []  # made on first use (Figs 2-3 have none)
+
+    def _clear(self) -> None:
+        for ax in self.axes + self.insets:
+            for artist in [*ax.lines, *ax.texts]:
+                artist.remove()
+            if ax.get_legend() is not None:
+                ax.get_legend().remove()
+            ax.set_autoscale_on(True)
+            ax.set_prop_cycle(None)  # each figure's controllers start at the first colour
+        for ins in self.insets:
+            ins.set_visible(False)
+
+    def draw(self, run, key: str, controllers: list[str] | None = None):
+        """Draw Fig ``key`` (``"fig2"`` ... ``"fig7"``) of ``run``'s ``controllers`` (default: all)."""
+        title, name, ylabel, with_ref = FIGURES[key]
+        ids = controllers or list(run.results)
+        first = run.results[ids[0]]
+        if first.n_joints != len(self.axes):
+            raise ValueError(f"this canvas has {len(self.axes)} panels, the run has {first.n_joints} joints")
+        self._clear()
+        events = [e.time for e in run.scenario.plant.events]
+        inset = bool(events) and not with_ref
+        if inset and not self.insets:
+            self.insets = [ax.inset_axes([0.55, 0.45, 0.42, 0.5]) for ax in self.axes]
+            for ins in self.insets:
+                ins.tick_params(labelsize=7)
+        for j, ax in enumerate(self.axes):
+            if with_ref:
+                ref = first.q_ref if name == "q" else first.qd_ref
+                ax.plot(*envelope(first.t, ref[:, j]), "k--", lw=1.2, label="reference")
             for cid in ids:
                 r = run.results[cid]
-                m = (r.t >= te - 0.2) & (r.t <= te + 2.0)
-                ins.plot(*envelope(r.t[m], getattr(r, name)[m, j]), lw=0.8)
-            ins.axvline(te, color="0.5", ls=":", lw=1)
-            ins.tick_params(labelsize=7)
-            ins.set_title(f"after t = {te:g} s", fontsize=7, y=1.0)
-    # y = 1.0: a fixed title position (nothing sits above the top panel); matplotlib's automatic
-    # placement measures every tick label first, about 7 % of drawing a figure
-    axes[0].set_title(f"{title} ({run.scenario.name})", y=1.0)
-    axes[0].legend(fontsize=7, loc="upper left")
-    axes[-1].set_xlabel("t (s)")
-    return fig, axes
+                ax.plot(*envelope(r.t, getattr(r, name)[:, j]), lw=0.9, label=r.config.get("label", cid))
+            for te in events:
+                ax.axvline(te, color="0.5", ls=":", lw=1)
+            ax.relim()
+            ax.autoscale_view()
+            if name == "tau":  # initial peaks (up to 1e3-1e4 N m for some laws) would flatten everything else
+                late = [getattr(run.results[c], name)[run.results[c].t >= CLIP_AFTER, j] for c in ids]
+                lo, hi = min(v.min() for v in late), max(v.max() for v in late)
+                pad = 0.1 * (hi - lo) or 1.0
+                ax.set_ylim(lo - pad, hi + pad)
+                ax.text(0.01, 0.02, f"y range of t >= {CLIP_AFTER:g} s; peaks: max_abs_torque in metrics.csv",
+                        transform=ax.transAxes, fontsize=6, color="0.4")
+            ax.set_ylabel(ylabel % (j + 1))
+            ax.grid(True, alpha=0.3)
+            if inset:
+                # the response to the first event (the load step), where the paper's detail is
+                te = events[0]
+                ins = self.insets[j]
+                ins.set_visible(True)
+                for cid in ids:
+                    r = run.results[cid]
+                    m = (r.t >= te - 0.2) & (r.t <= te + 2.0)
+                    ins.plot(*envelope(r.t[m], getattr(r, name)[m, j]), lw=0.8)
+                ins.axvline(te, color="0.5", ls=":", lw=1)
+                ins.relim()
+                ins.autoscale_view()
+                ins.set_title(f"after t = {te:g} s", fontsize=7, y=1.0)
+        # y = 1.0: a fixed title position (nothing sits above the top panel); matplotlib's automatic
+        # placement measures every tick label first, about 7 % of drawing a figure
+        self.axes[0].set_title(f"{title} ({run.scenario.name})", y=1.0)
+        self.axes[0].legend(fontsize=7, loc="upper left")
+        self.axes[-1].set_xlabel("t (s)")
+        return self.fig, self.axes
+
+    def close(self) -> None:
+        plt.close(self.fig)
+
+
+def figure(run, key: str, controllers: list[str] | None = None):
+    """Draw one of the paper's Figs 2-7 in a new figure; returns ``(fig, axes)``."""
+    return Canvas(run.results[(controllers or list(run.results))[0]].n_joints).draw(run, key, controllers)
+
+
+# PNG: zlib level 1 instead of PIL's 6 writes the same pixels about 5 % larger, in two thirds of
+# the encoding time (the encoder is about a fifth of saving a figure)
+_SAVE = {"png": {"dpi": 150, "pil_kwargs": {"compress_level": 1}}, "pdf": {}}
+
+def prepare(n_joints: int = 2) -> None:
+    """Load in this process what drawing Figs 2-7 needs on first use: the PDF backend, the fonts
+    and the parsed mathtext of every axis label, at the resolutions of both formats (about a
+    third of a second). Processes forked afterwards (:func:`figure_sets`' workers) inherit it
+    instead of each loading it again; ``reproduce`` runs this while its simulations run."""
+    import matplotlib.backends.backend_pdf  # noqa: F401  (imported by the first PDF savefig)
+
+    fig = plt.figure(figsize=(2.0, 2.0))
+    ax = fig.add_subplot()
+    ax.set_title("t", fontsize=7)
+    ax.tick_params(labelsize=7)
+    for k, (_, _, label, _) in enumerate(FIGURES.values()):
+        for j in range(n_joints):
+            ax.text(0.0, k / len(FIGURES), label % (j + 1))
+    for ext in _SAVE:
+        fig.savefig(io.BytesIO(), format=ext, **_SAVE[ext])
+    plt.close(fig)
 
 
 _JOB: tuple = ()
 
 
-def _draw(task: tuple[int, str]) -> dict[str, Path]:
+def _draw(task: tuple[int, tuple[str, ...]]) -> dict[str, Path]:
+    """Draw the figures ``keys`` of set ``which`` on one reused :class:`Canvas`."""
     run, sets = _JOB
-    which, key = task
+    which, keys = task
     out, controllers, formats = sets[which]
-    fig, _ = figure(run, key, controllers)
+    ids = controllers or list(run.results)
+    canvas = Canvas(run.results[ids[0]].n_joints)
     paths = {}
-    for ext in formats:
-        p = out / f"{key}.{ext}"
-        with atomic_path(p) as tmp:
-            fig.savefig(tmp, format=ext, dpi=150)
-        paths[f"{key}.{ext}"] = p
-    plt.close(fig)
+    try:
+        for key in keys:
+            canvas.draw(run, key, controllers)
+            for ext in formats:
+                p = out / f"{key}.{ext}"
+                with atomic_path(p) as tmp:
+                    canvas.fig.savefig(tmp, format=ext, **_SAVE.get(ext, {"dpi": 150}))
+                paths[f"{key}.{ext}"] = p
+    finally:
+        canvas.close()
     return paths
 
 
-def figure_sets(run, sets, workers: int = 1) -> list[dict[str, Path]]:
+def figure_sets(run, sets, workers: int = 1, alongside: Callable[[], object] | None = None) -> list[dict[str, Path]]:
     """Write Figs 2-7 once per ``(out, controllers, formats)`` in ``sets`` as ``out/figK.<ext>``,
-    all in one pool of ``workers`` forked processes (one figure per task, so the sets share the
-    cores); returns the paths written, one dict per set."""
+    in one pool of ``workers`` forked processes; each set's figures are split into ``workers``
+    tasks that each reuse one canvas, so the sets share the cores. ``alongside``: work for this
+    process meanwhile (it runs in any case, after the figures if they are drawn here). Returns
+    the paths written, one dict per set."""
     global _JOB
     sets = [(Path(out), controllers, tuple(formats)) for out, controllers, formats in sets]
-    tasks = [(i, key) for i in range(len(sets)) for key in FIGURES]
+    keys = list(FIGURES)
+    per = -(-len(keys) // max(workers, 1))
+    tasks = [(i, tuple(keys[k:k + per])) for i in range(len(sets)) for k in range(0, len(keys), per)]
     _JOB = (run, sets)
     try:
         if workers > 1:
             with multiprocessing.get_context("fork").Pool(workers) as pool:
-                parts = pool.map(_draw, tasks)
+                pending = pool.map_async(_draw, tasks, chunksize=1)
+                if alongside is not None:
+                    alongside()
+                parts = pending.get()
         else:
             parts = [_draw(task) for task in tasks]
+            if alongside is not None:
+                alongside()
     finally:
         _JOB = ()
     out = [{} for _ in sets]
