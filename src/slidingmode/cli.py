@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import sys
 import time
@@ -21,13 +22,23 @@ def _load(source: str, extra: str | None):
     return sc
 
 
+def _prepare_figures(n_joints: int):
+    def prepare() -> None:
+        from slidingmode.plotting import prepare
+
+        prepare(n_joints)
+    return prepare
+
+
 def _run(source: str, out: str, figures: bool, controllers: list[str] | None, mujoco: bool = False,
          extra: str | None = None) -> int:
     from slidingmode.experiment import format_table, mujoco_comparison, run_scenario, table1_rows, write_outputs
 
     t0 = time.perf_counter()
     sc = _load(source, extra)
-    run = run_scenario(sc, controllers, theory=controllers is None)
+    # the figures' plotting loads here while the simulations run in the workers
+    run = run_scenario(sc, controllers, theory=controllers is None,
+                       alongside=_prepare_figures(sc.nominal.n_joints) if figures else None)
     if mujoco:
         run.engines = mujoco_comparison(sc)
     paths = write_outputs(run, out, figures=figures)
@@ -142,5 +153,15 @@ def main(argv: list[str] | None = None) -> int:
         return 2
 
 
+def entry() -> None:
+    """The ``slidingmode`` console script: :func:`main`, then exit without the collector's pass
+    over every object the run left (loaded loops, matplotlib), about 0.3 s of a warm
+    ``reproduce``: the process is ending, its memory goes back to the system as a whole."""
+    code = main()
+    sys.stdout.flush()
+    gc.freeze()
+    sys.exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()

@@ -9,6 +9,7 @@ from __future__ import annotations
 import csv
 import io
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -46,11 +47,12 @@ def scenario_jobs(sc: Scenario, specs=None) -> list[Job]:
 
 
 def run_scenario(sc: Scenario, controllers: list[str] | None = None, theory: bool = False,
-                 workers: int | None = None) -> ScenarioRun:
+                 workers: int | None = None, alongside: Callable[[], object] | None = None) -> ScenarioRun:
     """Simulate every controller of ``sc`` (or those listed) on the scenario's true plant; with
     ``theory``, also the runs the paper's bounds need (if the scenario has an ``rnftsmc``).
     The runs are independent and go through :func:`~slidingmode.simulation.simulate_many`
-    (``workers`` processes, default one per core; results do not depend on the count)."""
+    (``workers`` processes, default one per core; results do not depend on the count), which
+    runs ``alongside`` in this process while they run."""
     specs = sc.controllers if controllers is None else [sc.controller(c) for c in controllers]
     jobs = scenario_jobs(sc, specs)
     extra = {}
@@ -62,7 +64,7 @@ def run_scenario(sc: Scenario, controllers: list[str] | None = None, theory: boo
     if extra:  # while the loop compiles elsewhere, this process compiles the theory's M0 kernel
         n = sc.nominal.n_joints
         compile_missing(everything, workers, alongside=lambda: sc.nominal.mass_matrices(np.zeros((1, n))))
-    outs = simulate_many(everything, workers=workers)
+    outs = simulate_many(everything, workers=workers, alongside=alongside)
     config = scenario_to_dict(sc)
     results = {}
     for spec, r in zip(specs, outs, strict=False):
@@ -213,38 +215,43 @@ def write_trajectories(run: ScenarioRun, path: Path) -> None:
 def write_outputs(run: ScenarioRun, out: str | Path, figures: bool = True) -> dict[str, Path]:
     """Write table1.csv, metrics.csv, scenario.toml, trajectories.nc, report.md and Figs 2-7
     (png, pdf) of the scenario's figure controllers, and of all controllers in ``extended/`` (png
-    only: a quarter of the figure time, for figures meant for browsing)."""
+    only: a quarter of the figure time, for figures meant for browsing). The tables and the
+    report are written in this process while the figures are drawn in others."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    rows = table1_rows(run)
     paths = {
         "table1": out / "table1.csv",
         "metrics": out / "metrics.csv",
         "scenario": out / "scenario.toml",
         "trajectories": out / "trajectories.nc",
+        "report": out / "report.md",
     }
-    write_text(paths["table1"], _csv(rows, ["controller", "label", "joint", "iae", "itae", "paper_iae", "paper_itae"]))
-    mrows = metrics_rows(run)
-    write_text(paths["metrics"], _csv(mrows, ["controller", "joint", *mt.PER_JOINT, *mt.SCALAR]))
-    write_text(paths["scenario"], dump_toml(run.scenario))
-    write_trajectories(run, paths["trajectories"])
-    from slidingmode.report import render
 
-    paths["report"] = out / "report.md"
-    write_text(paths["report"], render(run, run.theory))
-    if figures:
-        from slidingmode.plotting import figure_sets
-        from slidingmode.simulation.batch import default_workers
+    def tables() -> None:
+        from slidingmode.report import render
 
-        ran = list(run.results)
-        main = [c for c in run.scenario.figure_controllers if c in ran] or ran
-        sets = [(out, main, ("png", "pdf"))]
-        if set(ran) - set(main):
-            ext = out / "extended"
-            ext.mkdir(exist_ok=True)
-            sets.append((ext, ran, ("png",)))
-        drawn = figure_sets(run, sets, workers=default_workers())
-        paths.update(drawn[0])
-        if len(drawn) > 1:
-            paths.update({f"extended/{k}": v for k, v in drawn[1].items()})
+        write_text(paths["table1"], _csv(table1_rows(run), ["controller", "label", "joint", "iae", "itae",
+                                                            "paper_iae", "paper_itae"]))
+        write_text(paths["metrics"], _csv(metrics_rows(run), ["controller", "joint", *mt.PER_JOINT, *mt.SCALAR]))
+        write_text(paths["scenario"], dump_toml(run.scenario))
+        write_trajectories(run, paths["trajectories"])
+        write_text(paths["report"], render(run, run.theory))
+
+    if not figures:
+        tables()
+        return paths
+    from slidingmode.plotting import figure_sets
+    from slidingmode.simulation.batch import default_workers
+
+    ran = list(run.results)
+    main = [c for c in run.scenario.figure_controllers if c in ran] or ran
+    sets = [(out, main, ("png", "pdf"))]
+    if set(ran) - set(main):
+        ext = out / "extended"
+        ext.mkdir(exist_ok=True)
+        sets.append((ext, ran, ("png",)))
+    drawn = figure_sets(run, sets, workers=default_workers(), alongside=tables)
+    paths.update(drawn[0])
+    if len(drawn) > 1:
+        paths.update({f"extended/{k}": v for k, v in drawn[1].items()})
     return paths

@@ -24,7 +24,6 @@ import math
 from dataclasses import replace
 
 import numpy as np
-from scipy import integrate
 
 from slidingmode import metrics as mt
 from slidingmode.control import NFTSMC, RobustSat, Sign
@@ -74,6 +73,8 @@ def settling_time_eq15(ctrl: NFTSMC, e_r: float, joint: int, e_to: float = 0.0) 
     hi = abs(e_r)
     if hi <= e_to:
         return 0.0
+    from scipy import integrate  # here: run_scenario imports this module on its critical path, quad is for the report
+
     val, _ = integrate.quad(lambda e: k2 ** (1.0 / b) / (e + k1 * e**a) ** (1.0 / b), e_to, hi, limit=200)
     return float(val)
 
