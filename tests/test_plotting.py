@@ -72,3 +72,12 @@ def test_canvas_refuses_a_run_with_another_joint_count(sun2022_run):
             canvas.draw(sun2022_run, "fig2")
     finally:
         canvas.close()
+
+
+@pytest.mark.parametrize("parts", [1, 2, 3, 6, 9])
+def test_split_deals_every_figure_once_in_balanced_groups(parts):
+    groups = plotting._split(parts)
+    assert len(groups) == min(parts, 6)
+    assert sorted(k for g in groups for k in g) == sorted(plotting.FIGURES)
+    loads = [sum(plotting._COST[k] for k in g) for g in groups]
+    assert max(loads) - min(loads) <= max(plotting._COST.values())  # the greedy bound

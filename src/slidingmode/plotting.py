@@ -157,6 +157,24 @@ def prepare(n_joints: int = 2) -> None:
     plt.close(fig)
 
 
+# relative time to draw each figure (PNG + PDF of the paper's three controllers, measured here):
+# the torques' chattering and the insets of Figs 4-7 cost most. Only used to balance the workers.
+_COST = {"fig2": 0.29, "fig3": 0.29, "fig4": 0.39, "fig5": 0.43, "fig6": 0.55, "fig7": 0.37}
+
+
+def _split(parts: int) -> list[tuple[str, ...]]:
+    """Figs 2-7 in ``parts`` groups of about equal drawing time (longest first, each to the
+    least loaded group), each in figure order."""
+    groups: list[list[str]] = [[] for _ in range(min(parts, len(FIGURES)))]
+    load = [0.0] * len(groups)
+    for key in sorted(FIGURES, key=lambda k: -_COST[k]):
+        g = load.index(min(load))
+        groups[g].append(key)
+        load[g] += _COST[key]
+    order = list(FIGURES)
+    return [tuple(sorted(g, key=order.index)) for g in groups]
+
+
 _JOB: tuple = ()
 
 
@@ -184,14 +202,12 @@ def _draw(task: tuple[int, tuple[str, ...]]) -> dict[str, Path]:
 def figure_sets(run, sets, workers: int = 1, alongside: Callable[[], object] | None = None) -> list[dict[str, Path]]:
     """Write Figs 2-7 once per ``(out, controllers, formats)`` in ``sets`` as ``out/figK.<ext>``,
     in one pool of ``workers`` forked processes; each set's figures are split into ``workers``
-    tasks that each reuse one canvas, so the sets share the cores. ``alongside``: work for this
+    tasks of about equal drawing time that each reuse one canvas, so the sets share the cores. ``alongside``: work for this
     process meanwhile (it runs in any case, after the figures if they are drawn here). Returns
     the paths written, one dict per set."""
     global _JOB
     sets = [(Path(out), controllers, tuple(formats)) for out, controllers, formats in sets]
-    keys = list(FIGURES)
-    per = -(-len(keys) // max(workers, 1))
-    tasks = [(i, tuple(keys[k:k + per])) for i in range(len(sets)) for k in range(0, len(keys), per)]
+    tasks = [(i, keys) for i in range(len(sets)) for keys in _split(max(workers, 1))]
     _JOB = (run, sets)
     try:
         if workers > 1:
