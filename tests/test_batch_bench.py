@@ -106,8 +106,7 @@ def test_compile_missing_runs_the_alongside_work_once(sun2022, tmp_path, monkeyp
 
 def test_simulate_many_runs_the_alongside_work_while_the_workers_run(sun2022):
     """``alongside`` runs once in this process, in the pool's lifetime with workers and after
-    the jobs without; it changes no result. The parent's warm-up before forking loads the loop
-    with a run of one log interval, which must not change the results either."""
+    the jobs without; it changes no result."""
     import os
 
     jobs = _jobs(sun2022, 4, horizon=0.2)

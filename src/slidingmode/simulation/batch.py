@@ -167,11 +167,9 @@ def _warm(jobs: Sequence[Job], workers: int) -> None:
     """Compile (or load) each distinct loop once, here, before the workers fork: missing loops
     are compiled in parallel first (:func:`compile_missing`), then this process loads them all."""
     compile_missing(jobs, workers)
-    for job, loop, _ in _distinct_loops(jobs):
-        # one log interval is enough to load the loop: the horizon is not part of its key
-        short = replace(job, horizon=(job.options or SimOptions()).log_interval)
+    for job, loop, _ in _distinct_loops(jobs):  # one-step jobs: loading is all they do
         try:
-            short.run(loop)
+            job.run(loop)
         except SimulationDivergedError:
             pass
 
