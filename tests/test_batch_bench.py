@@ -4,6 +4,7 @@ import json
 import multiprocessing
 import subprocess
 import sys
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -93,13 +94,15 @@ def test_compile_missing_runs_the_alongside_work_once(sun2022, tmp_path, monkeyp
     """``alongside`` runs in this process once, whether the loop compiles in a forked process
     (an empty cache) or nothing is missing (the second call); a loop already loaded in this
     process but missing on disk is still compiled into the cache."""
-    from slidingmode.simulation import compile_missing
+    from slidingmode.simulation import compile_missing, missing_loops, shared_loops
 
     jobs = _jobs(sun2022, 1, horizon=0.01)
     jobs[0].run()  # loaded in this process, from the session's cache
     monkeypatch.setenv("SLIDINGMODE_CACHE_DIR", str(tmp_path))  # an empty cache: compile_missing must write it
     calls = []
+    assert missing_loops(jobs) == shared_loops(jobs)
     assert compile_missing(jobs, 2, alongside=lambda: calls.append("first")) == 1
+    assert missing_loops(jobs) == [] and missing_loops(jobs, "own") == []  # one law: shared is own
     assert compile_missing(jobs, 2, alongside=lambda: calls.append("second")) == 0
     assert calls == ["first", "second"]
 
@@ -118,3 +121,26 @@ def test_simulate_many_runs_the_alongside_work_while_the_workers_run(sun2022):
     assert seen[0][1] == 2  # both workers were alive while it ran
     assert np.array_equal(np.array(one), np.array(two))
     assert np.array_equal(np.array(two), np.array([metrics.iae(j.run()) for j in jobs]))
+
+
+@pytest.mark.parametrize("cold", [True, False])
+def test_run_scenario_runs_alongside_during_the_compile_when_cold_else_during_the_runs(sun2022, monkeypatch, cold):
+    from slidingmode import experiment
+
+    seen = []
+    monkeypatch.setattr(experiment, "missing_loops", lambda jobs: ["a loop"] if cold else [])
+
+    def compile_missing(jobs, workers, alongside=None):
+        seen.append("compile")
+        alongside()
+
+    def simulate_many(jobs, workers=None, alongside=None):
+        seen.append("runs")
+        if alongside is not None:
+            alongside()
+        return [SimpleNamespace() for _ in jobs]
+
+    monkeypatch.setattr(experiment, "compile_missing", compile_missing)
+    monkeypatch.setattr(experiment, "simulate_many", simulate_many)
+    experiment.run_scenario(sun2022, ["rnftsmc"], theory=True, alongside=lambda: seen.append("alongside"))
+    assert seen == (["compile", "alongside", "runs"] if cold else ["compile", "runs", "alongside"])

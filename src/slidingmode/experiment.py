@@ -19,7 +19,7 @@ import numpy as np
 from slidingmode import metrics as mt
 from slidingmode.io import atomic_path, write_text
 from slidingmode.scenario import Scenario, dump_toml, scenario_to_dict
-from slidingmode.simulation import Job, SimulationResult, compile_missing, simulate_many
+from slidingmode.simulation import Job, SimulationResult, compile_missing, missing_loops, simulate_many
 
 
 @dataclass
@@ -51,8 +51,9 @@ def run_scenario(sc: Scenario, controllers: list[str] | None = None, theory: boo
     """Simulate every controller of ``sc`` (or those listed) on the scenario's true plant; with
     ``theory``, also the runs the paper's bounds need (if the scenario has an ``rnftsmc``).
     The runs are independent and go through :func:`~slidingmode.simulation.simulate_many`
-    (``workers`` processes, default one per core; results do not depend on the count), which
-    runs ``alongside`` in this process while they run."""
+    (``workers`` processes, default one per core; results do not depend on the count).
+    ``alongside`` runs in this process meanwhile: while the loop compiles in a forked process if
+    it is not in the cache, else while the runs run."""
     specs = sc.controllers if controllers is None else [sc.controller(c) for c in controllers]
     jobs = scenario_jobs(sc, specs)
     extra = {}
@@ -61,9 +62,15 @@ def run_scenario(sc: Scenario, controllers: list[str] | None = None, theory: boo
 
         extra = theory_jobs(sc)
     everything = [*jobs, *extra.values()]
-    if extra:  # while the loop compiles elsewhere, this process compiles the theory's M0 kernel
+    early = []  # work for this process while missing loops compile in forked ones
+    if extra:  # the theory's M0 kernel
         n = sc.nominal.n_joints
-        compile_missing(everything, workers, alongside=lambda: sc.nominal.mass_matrices(np.zeros((1, n))))
+        early.append(lambda: sc.nominal.mass_matrices(np.zeros((1, n))))
+    if alongside is not None and missing_loops(everything):  # cold: on the core the compile leaves idle
+        early.append(alongside)
+        alongside = None
+    if early:
+        compile_missing(everything, workers, alongside=lambda: [work() for work in early])
     outs = simulate_many(everything, workers=workers, alongside=alongside)
     config = scenario_to_dict(sc)
     results = {}

@@ -130,6 +130,16 @@ def _distinct_loops(jobs: Sequence[Job], loops: str = "shared") -> list[tuple[Jo
     return todo
 
 
+def _missing(jobs: Sequence[Job], loops: str) -> list[tuple[Job, Loop]]:
+    return [(job, loop) for job, loop, key in _distinct_loops(jobs, loops) if not is_cached(key)]
+
+
+def missing_loops(jobs: Sequence[Job], loops: str = "shared") -> list[Loop]:
+    """The loops ``jobs`` need (see :func:`compile_missing` for ``loops``) that the disk cache
+    lacks: what a first run would compile."""
+    return [loop for _, loop in _missing(jobs, loops)]
+
+
 def compile_missing(jobs: Sequence[Job], workers: int | None = None, loops: str = "shared",
                     alongside: Callable[[], object] | None = None) -> int:
     """Compile every loop ``jobs`` need that the disk cache lacks, in parallel (one loop per
@@ -141,7 +151,7 @@ def compile_missing(jobs: Sequence[Job], workers: int | None = None, loops: str 
     kernels a report needs on the otherwise idle core); it runs in any case, after the loops
     if they compile here."""
     global _WARM
-    missing = [(job, loop) for job, loop, key in _distinct_loops(jobs, loops) if not is_cached(key)]
+    missing = _missing(jobs, loops)
     workers = default_workers() if workers is None else workers
     _WARM = missing
     try:
