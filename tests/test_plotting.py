@@ -31,14 +31,16 @@ def _pixels(path):
     return np.asarray(Image.open(path).convert("RGBA"))
 
 
-@pytest.mark.parametrize("which", ["paper", "all"])
-def test_a_reused_canvas_draws_every_figure_as_a_new_figure_would(sun2022_run, tmp_path, which):
-    """figure_sets draws a set's figures on one canvas, one after the other: each must come
-    out pixel for pixel as the same figure drawn alone in a new one (nothing left over from
-    the previous figure: lines, colours, limits, the torque note, the insets of Figs 4-7)."""
+@pytest.mark.parametrize(("which", "workers"), [("paper", 1), ("all", 2)])
+def test_a_reused_canvas_draws_every_figure_as_a_new_figure_would(sun2022_run, tmp_path, which, workers):
+    """figure_sets draws a set's figures on one canvas per task, one after the other (all six
+    on one with one worker; reproduce's two groups with two): each must come out pixel for
+    pixel as the same figure drawn alone in a new one (nothing left over from the previous
+    figure: lines, colours, limits, the torque note, the insets of Figs 4-7)."""
     run = sun2022_run
     ids = list(run.scenario.figure_controllers) if which == "paper" else list(run.results)
-    reused = plotting.figure_sets(run, [(tmp_path / "reused", ids, ("png",))], workers=1)[0]
+    (tmp_path / "reused").mkdir()
+    reused = plotting.figure_sets(run, [(tmp_path / "reused", ids, ("png",))], workers=workers)[0]
     assert sorted(reused) == [f"fig{k}.png" for k in range(2, 8)]
     for key in plotting.FIGURES:
         fig, _ = plotting.figure(run, key, ids)
@@ -81,3 +83,39 @@ def test_split_deals_every_figure_once_in_balanced_groups(parts):
     assert sorted(k for g in groups for k in g) == sorted(plotting.FIGURES)
     loads = [sum(plotting._COST[k] for k in g) for g in groups]
     assert max(loads) - min(loads) <= max(plotting._COST.values())  # the greedy bound
+
+
+def test_canvas_out_of_order_hides_the_insets_of_the_previous_figure(sun2022_run, tmp_path):
+    run = sun2022_run
+    canvas = plotting.Canvas.of(run)
+    try:
+        canvas.draw(run, "fig6")  # with insets and the torque note
+        canvas.draw(run, "fig2")
+        canvas.fig.savefig(tmp_path / "after.png", format="png", **plotting._SAVE["png"])
+    finally:
+        canvas.close()
+    fig, _ = plotting.figure(run, "fig2")
+    fig.savefig(tmp_path / "alone.png", format="png", **plotting._SAVE["png"])
+    plotting.plt.close(fig)
+    assert np.array_equal(_pixels(tmp_path / "after.png"), _pixels(tmp_path / "alone.png"))
+
+
+def test_failing_alongside_work_leaves_only_whole_figures(sun2022_run, tmp_path):
+    """An error in the alongside work (reproduce's tables) is raised after the figures under
+    way are finished: no temporary file is left beside them."""
+    def fail():
+        raise OSError("disk full")
+
+    with pytest.raises(OSError, match="disk full"):
+        plotting.figure_sets(sun2022_run, [(tmp_path, None, ("png",))], workers=2, alongside=fail)
+    names = sorted(p.name for p in tmp_path.iterdir())
+    assert names == [f"fig{k}.png" for k in range(2, 8)]
+
+
+def test_with_one_worker_the_alongside_work_comes_first(sun2022_run, tmp_path):
+    """With one worker the alongside work (reproduce's tables and report) runs before any
+    figure, so a failing figure cannot cost them."""
+    seen = []
+    plotting.figure_sets(sun2022_run, [(tmp_path, list(sun2022_run.scenario.figure_controllers), ("png",))],
+                         workers=1, alongside=lambda: seen.append(sorted(tmp_path.iterdir())))
+    assert seen == [[]]

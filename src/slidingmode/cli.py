@@ -36,7 +36,7 @@ def _run(source: str, out: str, figures: bool, controllers: list[str] | None, mu
 
     t0 = time.perf_counter()
     sc = _load(source, extra)
-    # the figures' plotting loads here while the simulations run in the workers
+    # the figures' plotting loads here while the loop compiles (cold cache) or the runs run
     run = run_scenario(sc, controllers, theory=controllers is None,
                        alongside=_prepare_figures(sc.nominal.n_joints) if figures else None)
     if mujoco:
@@ -153,13 +153,19 @@ def main(argv: list[str] | None = None) -> int:
         return 2
 
 
+# commands that hold no connection or pool at exit (unlike tune and study): they may skip the
+# collector's final pass
+_FREEZE_AT_EXIT = {"reproduce", "run", "bench", "scenario"}
+
+
 def entry() -> None:
-    """The ``slidingmode`` console script: :func:`main`, then exit without the collector's pass
-    over every object the run left (loaded loops, matplotlib), about 0.3 s of a warm
-    ``reproduce``: the process is ending, its memory goes back to the system as a whole."""
+    """The ``slidingmode`` console script: :func:`main`; after ``reproduce``, ``run``, ``bench``
+    and ``scenario``, exit without the collector's pass over every object the run left (loaded
+    loops, matplotlib), about 0.3 s of a warm ``reproduce``: the process is ending and its files
+    are closed, so no finalizer of an object in a reference cycle is needed."""
     code = main()
-    sys.stdout.flush()
-    gc.freeze()
+    if sys.argv[1:2] and sys.argv[1] in _FREEZE_AT_EXIT:
+        gc.freeze()
     sys.exit(code)
 
 

@@ -53,7 +53,7 @@ def run_scenario(sc: Scenario, controllers: list[str] | None = None, theory: boo
     The runs are independent and go through :func:`~slidingmode.simulation.simulate_many`
     (``workers`` processes, default one per core; results do not depend on the count).
     ``alongside`` runs in this process meanwhile: while the loop compiles in a forked process if
-    it is not in the cache, else while the runs run."""
+    it is not in the cache, else while the runs run (with one worker: before them)."""
     specs = sc.controllers if controllers is None else [sc.controller(c) for c in controllers]
     jobs = scenario_jobs(sc, specs)
     extra = {}
@@ -222,8 +222,9 @@ def write_trajectories(run: ScenarioRun, path: Path) -> None:
 def write_outputs(run: ScenarioRun, out: str | Path, figures: bool = True) -> dict[str, Path]:
     """Write table1.csv, metrics.csv, scenario.toml, trajectories.nc, report.md and Figs 2-7
     (png, pdf) of the scenario's figure controllers, and of all controllers in ``extended/`` (png
-    only: a quarter of the figure time, for figures meant for browsing). The tables and the
-    report are written in this process while the figures are drawn in others."""
+    only: a quarter of the figure time, for figures meant for browsing). With more than one
+    worker the tables and the report are written in this process while the figures are drawn
+    in others; with one, before them."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     paths = {

@@ -60,12 +60,15 @@ class Canvas:
         self.axes = [axes] if n == 1 else list(axes)
         self.insets: list = []  # made on first use (Figs 2-3 have none)
 
+    @classmethod
+    def of(cls, run, controllers: list[str] | None = None) -> Canvas:
+        """A canvas for ``run`` (its joint count)."""
+        return cls(run.results[_ids(run, controllers)[0]].n_joints)
+
     def _clear(self) -> None:
-        for ax in self.axes + self.insets:
+        for ax in self.axes + self.insets:  # (a new legend replaces the old one)
             for artist in [*ax.lines, *ax.texts]:
                 artist.remove()
-            if ax.get_legend() is not None:
-                ax.get_legend().remove()
             ax.set_autoscale_on(True)
             ax.set_prop_cycle(None)  # each figure's controllers start at the first colour
         for ins in self.insets:
@@ -74,7 +77,7 @@ class Canvas:
     def draw(self, run, key: str, controllers: list[str] | None = None):
         """Draw Fig ``key`` (``"fig2"`` ... ``"fig7"``) of ``run``'s ``controllers`` (default: all)."""
         title, name, ylabel, with_ref = FIGURES[key]
-        ids = controllers or list(run.results)
+        ids = _ids(run, controllers)
         first = run.results[ids[0]]
         if first.n_joints != len(self.axes):
             raise ValueError(f"this canvas has {len(self.axes)} panels, the run has {first.n_joints} joints")
@@ -129,20 +132,26 @@ class Canvas:
         plt.close(self.fig)
 
 
+def _ids(run, controllers: list[str] | None) -> list[str]:
+    return controllers or list(run.results)
+
+
 def figure(run, key: str, controllers: list[str] | None = None):
     """Draw one of the paper's Figs 2-7 in a new figure; returns ``(fig, axes)``."""
-    return Canvas(run.results[(controllers or list(run.results))[0]].n_joints).draw(run, key, controllers)
+    return Canvas.of(run, controllers).draw(run, key, controllers)
 
 
-# PNG: zlib level 1 instead of PIL's 6 writes the same pixels about 5 % larger, in two thirds of
+# PNG: zlib level 1 instead of PIL's 6 writes the same pixels 7-13 % larger, in two thirds of
 # the encoding time (the encoder is about a fifth of saving a figure)
 _SAVE = {"png": {"dpi": 150, "pil_kwargs": {"compress_level": 1}}, "pdf": {}}
+
 
 def prepare(n_joints: int = 2) -> None:
     """Load in this process what drawing Figs 2-7 needs on first use: the PDF backend, the fonts
     and the parsed mathtext of every axis label, at the resolutions of both formats (about a
     third of a second). Processes forked afterwards (:func:`figure_sets`' workers) inherit it
-    instead of each loading it again; ``reproduce`` runs this while its simulations run."""
+    instead of each loading it again; ``reproduce`` runs this while its loop compiles or its
+    simulations run."""
     import matplotlib.backends.backend_pdf  # noqa: F401  (imported by the first PDF savefig)
 
     fig = plt.figure(figsize=(2.0, 2.0))
@@ -183,8 +192,7 @@ def _draw(task: tuple[int, tuple[str, ...]]) -> dict[str, Path]:
     run, sets = _JOB
     which, keys = task
     out, controllers, formats = sets[which]
-    ids = controllers or list(run.results)
-    canvas = Canvas(run.results[ids[0]].n_joints)
+    canvas = Canvas.of(run, controllers)
     paths = {}
     try:
         for key in keys:
@@ -202,9 +210,10 @@ def _draw(task: tuple[int, tuple[str, ...]]) -> dict[str, Path]:
 def figure_sets(run, sets, workers: int = 1, alongside: Callable[[], object] | None = None) -> list[dict[str, Path]]:
     """Write Figs 2-7 once per ``(out, controllers, formats)`` in ``sets`` as ``out/figK.<ext>``,
     in one pool of ``workers`` forked processes; each set's figures are split into ``workers``
-    tasks of about equal drawing time that each reuse one canvas, so the sets share the cores. ``alongside``: work for this
-    process meanwhile (it runs in any case, after the figures if they are drawn here). Returns
-    the paths written, one dict per set."""
+    tasks of about equal drawing time that each reuse one canvas, so the sets share the cores.
+    ``alongside``: work for this process meanwhile (with one worker: before the figures); if it
+    fails, the figures under way are finished before its error is raised, so no partial file
+    is left. Returns the paths written, one dict per set."""
     global _JOB
     sets = [(Path(out), controllers, tuple(formats)) for out, controllers, formats in sets]
     tasks = [(i, keys) for i in range(len(sets)) for keys in _split(max(workers, 1))]
@@ -213,13 +222,16 @@ def figure_sets(run, sets, workers: int = 1, alongside: Callable[[], object] | N
         if workers > 1:
             with multiprocessing.get_context("fork").Pool(workers) as pool:
                 pending = pool.map_async(_draw, tasks, chunksize=1)
-                if alongside is not None:
-                    alongside()
+                try:
+                    if alongside is not None:
+                        alongside()
+                finally:
+                    pending.wait()  # leaving the pool terminates its workers, mid-write if still drawing
                 parts = pending.get()
         else:
-            parts = [_draw(task) for task in tasks]
             if alongside is not None:
                 alongside()
+            parts = [_draw(task) for task in tasks]
     finally:
         _JOB = ()
     out = [{} for _ in sets]

@@ -148,8 +148,8 @@ def compile_missing(jobs: Sequence[Job], workers: int | None = None, loops: str 
     ``loops``: ``"shared"`` (the loops of :func:`shared_loops`, which batches and sweeps run),
     ``"own"`` (each job's own loop, which ``job.run()`` and tuning trials run) or ``"both"``.
     ``alongside``: work for this process while the loops compile elsewhere (e.g. compiling the
-    kernels a report needs on the otherwise idle core); it runs in any case, after the loops
-    if they compile here."""
+    kernels a report needs on the otherwise idle core); it runs in any case (before the loops
+    if they compile here) and must not fork (the pool's threads are running)."""
     global _WARM
     missing = _missing(jobs, loops)
     workers = default_workers() if workers is None else workers
@@ -164,10 +164,10 @@ def compile_missing(jobs: Sequence[Job], workers: int | None = None, loops: str 
                 for f in pending:
                     f.result()
         else:
-            for i in range(len(missing)):
-                _compile_one(i)
             if alongside is not None:
                 alongside()
+            for i in range(len(missing)):
+                _compile_one(i)
     finally:
         _WARM = []
     return len(missing)
@@ -192,7 +192,8 @@ def simulate_many(jobs: Sequence[Job], *, workers: int | None = None, reduce: Ca
     ``errors``: ``"raise"`` (default) re-raises the first divergence; ``"return"`` puts the
     :class:`SimulationDivergedError` in that job's place.
     ``alongside``: work for this process while the workers run (e.g. ``reproduce`` loads its
-    plotting there); it runs in any case, after the jobs if they run here.
+    plotting there); with one worker it runs before the jobs. It must not fork (the pool's
+    threads are running).
     """
     global _JOBS, _LOOPS, _REDUCE, _ERRORS
     jobs = list(jobs)
@@ -205,10 +206,9 @@ def simulate_many(jobs: Sequence[Job], *, workers: int | None = None, reduce: Ca
     _JOBS, _LOOPS, _REDUCE, _ERRORS = jobs, loops, reduce, errors
     try:
         if workers == 1 or len(jobs) <= 1:
-            outs = [_run_one(i) for i in range(len(jobs))]
             if alongside is not None:
                 alongside()
-            return outs
+            return [_run_one(i) for i in range(len(jobs))]
         _warm(jobs, workers)
         ctx = multiprocessing.get_context("fork")  # workers inherit the jobs and the compiled loops
         with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
