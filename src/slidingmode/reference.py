@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from slidingmode._layout import grouped_terms
 from slidingmode._validate import ParameterError, nonnegative, positive, scalar
 
 
@@ -163,15 +164,7 @@ class Reference:
         (each joint's sum keeps its terms' order unless joints list shared rates in different
         orders, which can change the last bit)."""
         p: list[float] = [j.offset for j in self.joints]
-        groups: dict[float, list[tuple[float, float]]] = {}
-        for i, j in enumerate(self.joints):
-            for c, r in j.exponentials:
-                groups.setdefault(r, []).append((float(i), c))
-        p.append(float(len(groups)))
-        for r, members in groups.items():
-            p += [r, float(len(members))]
-            for joint, c in members:
-                p += [joint, c]
+        p += grouped_terms(((r,), float(i), c) for i, j in enumerate(self.joints) for c, r in j.exponentials)
         for j in self.joints:
             p.append(float(len(j.sinusoids)))
             for term in j.sinusoids:

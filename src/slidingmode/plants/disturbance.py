@@ -8,6 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from slidingmode._layout import grouped_terms
 from slidingmode._validate import ParameterError, nonnegative, scalar
 
 
@@ -68,14 +69,7 @@ class SinusoidalDisturbance:
         """The kernel's layout: terms grouped by ``(omega, phase)`` in order of first appearance
         (each joint's sum keeps its terms' order unless joints list shared frequencies in
         different orders, which can change the last bit)."""
-        groups: dict[tuple[float, float], list[tuple[float, float]]] = {}
-        for t in self.terms:
-            groups.setdefault((t.omega, t.phase), []).append((float(t.joint - 1), t.amplitude))
-        p = [float(len(groups))]
-        for (w, ph), members in groups.items():
-            p += [w, ph, float(len(members))]
-            for joint, a in members:
-                p += [joint, a]
+        p = grouped_terms(((t.omega, t.phase), float(t.joint - 1), t.amplitude) for t in self.terms)
         return np.array(p, dtype=np.float64)
 
     def __call__(self, t: float, n: int) -> np.ndarray:
