@@ -56,3 +56,58 @@ def test_borrowed_views_and_stack_buffers_behave_as_arrays():
     np.testing.assert_array_equal(cm, m)
     np.testing.assert_array_equal(zero, np.zeros((3, 3)))
     np.testing.assert_array_equal(u, [0.0, 0.0, 0.0, 2.0])
+
+
+def test_compiled_layouts_reproduce_the_components_evaluated_alone():
+    """The loop holds the reference's and the disturbance's layouts as compile-time constants
+    (LLVM unrolls their sums); every feature of both must still give what the components give
+    evaluated on their own: exponentials with shared and distinct rates, a plain and a gated
+    sinusoid, a quintic move; disturbance terms sharing one sin across joints and not. The
+    disturbance shows in the logged lumped uncertainty: with the nominal model equal to the
+    true arm, no friction and zero torque, ``Gamma = M qdd + h - tau = tau_d`` up to rounding."""
+    import slidingmode as sm
+    from slidingmode.control import ZeroTorque
+    from slidingmode.plants.disturbance import SinusoidalDisturbance, SinusoidTerm
+    from slidingmode.simulation import Loop
+    from slidingmode.simulation.compose import loop_source
+
+    ref = sm.Reference((
+        sm.JointReference(0.5, ((1.0, 2.0), (-0.3, 0.5)), ((0.2, 3.0, 0.1), (0.1, 5.0, -np.pi / 2, 0.3))),
+        sm.JointReference(-1.0, ((0.7, 0.5), (0.1, 7.0)), (), (0.4, 0.2, 0.5)),
+    ))
+    w = 2 * np.pi * 7
+    dist = SinusoidalDisturbance((SinusoidTerm(1, 0.5, w), SinusoidTerm(2, -0.3, w), SinusoidTerm(2, 1.0, 2.0, 0.4),
+                                  SinusoidTerm(1, 0.2, 3.0)))
+    arm = sm.TwoLinkArm()
+    plant = sm.TruePlant(arm, disturbance=dist)
+    r = simulate(plant, arm, ZeroTorque(2), ref, q0=(0.1, -0.2), qd0=(0.0, 0.0), horizon=1.0,
+                 options=SimOptions(log_interval=0.01))
+    expect = np.array([ref(t) for t in r.t])  # (time, q/qd/qdd, joint)
+    for k, got in enumerate((r.q_ref, r.qd_ref, r.qdd_ref)):
+        np.testing.assert_allclose(got, expect[:, k], rtol=1e-14, atol=1e-15)
+    d = np.array([dist(t, 2) for t in r.t])
+    np.testing.assert_allclose(r.gamma, d, rtol=0, atol=1e-11 * np.abs(d).max())
+    # the gated sinusoid and the quintic took effect inside the horizon, so the test saw them
+    assert abs(expect[-1, 0, 0] - expect[20, 0, 0]) > 0.01 and abs(expect[-1, 0, 1] - expect[0, 0, 1]) > 0.3
+    # the layouts are in the loop's key: new values of the same structure share the loop; a term
+    # that joins another's sin changes the structure, and so does the control mode
+    base = Loop.of(plant, arm, ZeroTorque(2), ref, sm.NoObserver(2))
+    moved = sm.TruePlant(arm, disturbance=SinusoidalDisturbance((*dist.terms[:3], SinusoidTerm(1, 0.9, 3.0))))
+    joins = sm.TruePlant(arm, disturbance=SinusoidalDisturbance((*dist.terms[:3], SinusoidTerm(1, 0.2, w))))
+    key = loop_source(base)[0]
+    assert loop_source(Loop.of(moved, arm, ZeroTorque(2), ref, sm.NoObserver(2)))[0] == key
+    assert loop_source(Loop.of(joins, arm, ZeroTorque(2), ref, sm.NoObserver(2)))[0] != key
+    assert loop_source(Loop.of(plant, arm, ZeroTorque(2), ref, sm.NoObserver(2), sampled=True))[0] != key
+
+
+def test_a_loop_of_the_other_control_mode_is_refused(sun2022):
+    """Continuous and sampled control compile different loops; handing a run the other one is
+    an error before any work."""
+    from slidingmode._validate import ParameterError
+    from slidingmode.simulation import Loop
+
+    spec = sun2022.controller("rnftsmc")
+    args = (sun2022.plant, sun2022.nominal, spec.controller, sun2022.reference, spec.observer)
+    with pytest.raises(ParameterError, match="does not hold this run"):
+        simulate(*args[:4], q0=sun2022.q0, qd0=sun2022.qd0, horizon=0.01, observer=spec.observer,
+                 options=SimOptions(control_period=1e-3), loop=Loop.of(*args, sampled=False))

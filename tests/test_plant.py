@@ -135,19 +135,19 @@ def test_shared_rates_and_frequencies_are_evaluated_once_and_sum_as_written():
         sm.JointReference(-1.0, ((0.7, 0.5), (0.4, 2.0), (0.1, 7.0)), ((0.3, 1.0, -np.pi / 2, 0.4),)),
         sm.JointReference(2.0),
     ))
-    assert ref.pack()[3] == 3  # three distinct rates among five exponentials
+    assert ref.layout()[0] == 3  # three distinct rates among five exponentials
     for t in (0.0, 0.25, 1.3, 4.0):
         got = ref(t)
         for i, joint in enumerate(ref.joints):
             np.testing.assert_allclose([got[0][i], got[1][i], got[2][i]], by_terms(joint, t), rtol=1e-14, atol=1e-15)
     paper = sm.Reference.sun2022()
-    assert paper.pack()[2] == 2  # e^-t and e^-4t, each for both joints
+    assert paper.layout()[:7] == (2, 2, 0, 1, 2, 0, 1)  # e^-t and e^-4t, each for both joints
     for t in (0.0, 0.3, 2.0):  # same order on both joints: bit-equal to the sum as written (libm's exp)
         assert paper(t)[0][0] == 1.25 + -1.4 * math.exp(-1.0 * t) + 0.35 * math.exp(-4.0 * t)
     w = 200 * np.pi
     d = SinusoidalDisturbance((SinusoidTerm(1, 0.5, w), SinusoidTerm(1, 2.0, 1.0), SinusoidTerm(2, 0.5, w),
                                SinusoidTerm(2, 1.0, 2.0, np.pi / 2), SinusoidTerm(3, 0.2, w, 0.3)))
-    assert d.pack()[0] == 4  # (w, 0) is shared by joints 1 and 2; (w, 0.3) is not the same sin
+    assert d.layout()[0] == 4  # (w, 0) is shared by joints 1 and 2; (w, 0.3) is not the same sin
     for t in (0.0, 0.0123, 3.7):
         expect = [0.5 * np.sin(w * t) + 2.0 * np.sin(t), 0.5 * np.sin(w * t) + np.sin(2 * t + np.pi / 2),
                   0.2 * np.sin(w * t + 0.3)]

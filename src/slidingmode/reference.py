@@ -24,65 +24,71 @@ from slidingmode._validate import ParameterError, nonnegative, positive, scalar
 
 
 @njit(forceinline=True)
-def exp_sine_reference(t, p, qr, qdr, qddr):
+def exp_sine_reference(t, p, lay, qr, qdr, qddr):
     """Evaluate the reference and its derivatives at ``t``.
 
-    ``p`` layout: the joints' offsets (n); the exponentials of all joints grouped by rate,
-    ``n_rates, (r, n_terms, (joint, c) * n_terms) * n_rates`` (one ``exp`` per distinct rate: the
-    paper's reference takes 2 calls instead of 4); then per joint in order: ``n_sin, (a, w, phi,
-    t_on, gated) * n_sin, has_quintic, [q_end, t_start, duration, offset]``.
+    ``lay`` (integers; a compile-time constant in the compiled loop, see :mod:`slidingmode._layout`):
+    the exponentials of all joints grouped by rate, ``n_rates, (n_terms, joint * n_terms) *
+    n_rates`` (one ``exp`` per distinct rate: the paper's reference takes 2 calls instead of 4);
+    then per joint in order ``n_sin, gated * n_sin, has_quintic``.
+    ``p`` (floats): the joints' offsets (n); ``(rate, c * n_terms) * n_rates``; then per joint in
+    order ``(a, w, phi, t_on) * n_sin`` and, with a quintic, ``q_end, t_start, duration, offset``.
     """
     n = qr.shape[0]
     for i in range(n):
         qr[i] = p[i]
         qdr[i] = 0.0
         qddr[i] = 0.0
-    k = n + 1
-    for _ in range(int(p[n])):
+    k = n
+    j = 1
+    for _ in range(lay[0]):
         r = p[k]
+        k += 1
         e = math.exp(-r * t)
-        m = int(p[k + 1])
-        k += 2
+        m = lay[j]
+        j += 1
         for _ in range(m):
-            j = int(p[k])
-            ex = p[k + 1] * e
-            qr[j] += ex
-            qdr[j] -= r * ex
-            qddr[j] += r * r * ex
-            k += 2
+            jt = lay[j]
+            j += 1
+            ex = p[k] * e
+            k += 1
+            qr[jt] += ex
+            qdr[jt] -= r * ex
+            qddr[jt] += r * r * ex
     for i in range(n):
         x = qr[i]
         xd = qdr[i]
         xdd = qddr[i]
-        m = int(p[k])
-        k += 1
+        m = lay[j]
+        j += 1
         for _ in range(m):
             a = p[k]
             w = p[k + 1]
             ph = p[k + 2]
-            gated = p[k + 4] != 0.0
-            k += 5
-            if gated and t < p[k - 2]:
+            t_on = p[k + 3]
+            k += 4
+            gated = lay[j] != 0
+            j += 1
+            if gated and t < t_on:
                 continue
-            arg = w * (t - p[k - 2]) + ph if gated else w * t + ph
+            arg = w * (t - t_on) + ph if gated else w * t + ph
             sn = math.sin(arg)
             cs = math.cos(arg)
             x += a * (sn - math.sin(ph)) if gated else a * sn
             xd += a * w * cs
             xdd -= a * w * w * sn
-        if p[k] != 0.0:  # quintic move from the offset to q_end
-            dq = p[k + 1] - p[k + 4]  # q_end - offset
-            tau = (t - p[k + 2]) / p[k + 3]
+        if lay[j] != 0:  # quintic move from the offset to q_end
+            dq = p[k] - p[k + 3]  # q_end - offset
+            tau = (t - p[k + 1]) / p[k + 2]
             if tau >= 1.0:
                 x += dq
             elif tau > 0.0:
                 t2 = tau * tau
                 x += dq * t2 * tau * (10.0 - 15.0 * tau + 6.0 * t2)
-                xd += dq * 30.0 * t2 * (1.0 - 2.0 * tau + t2) / p[k + 3]
-                xdd += dq * 60.0 * tau * (1.0 - 3.0 * tau + 2.0 * t2) / (p[k + 3] * p[k + 3])
-            k += 5
-        else:
-            k += 1
+                xd += dq * 30.0 * t2 * (1.0 - 2.0 * tau + t2) / p[k + 2]
+                xdd += dq * 60.0 * tau * (1.0 - 3.0 * tau + 2.0 * t2) / (p[k + 2] * p[k + 2])
+            k += 4
+        j += 1
         qr[i] = x
         qdr[i] = xd
         qddr[i] = xdd
@@ -159,28 +165,37 @@ class Reference:
     def n_joints(self) -> int:
         return len(self.joints)
 
-    def pack(self) -> np.ndarray:
-        """The kernel's layout; exponentials are grouped by rate in order of first appearance
-        (each joint's sum keeps its terms' order unless joints list shared rates in different
-        orders, which can change the last bit)."""
-        p: list[float] = [j.offset for j in self.joints]
-        p += grouped_terms(((r,), float(i), c) for i, j in enumerate(self.joints) for c, r in j.exponentials)
+    def _parts(self) -> tuple[tuple[int, ...], list[float]]:
+        layout, values = grouped_terms(((r,), i, c) for i, j in enumerate(self.joints) for c, r in j.exponentials)
+        lay = list(layout)
+        p: list[float] = [j.offset for j in self.joints] + values
         for j in self.joints:
-            p.append(float(len(j.sinusoids)))
+            lay.append(len(j.sinusoids))
             for term in j.sinusoids:
                 gated = len(term) == 4
-                p += [*term[:3], term[3] if gated else 0.0, float(gated)]
+                lay.append(int(gated))
+                p += [*term[:3], term[3] if gated else 0.0]
+            lay.append(int(bool(j.quintic)))
             if j.quintic:
-                p += [1.0, j.quintic[0], j.quintic[1], j.quintic[2], j.offset]  # flag, q_end, t0, T, offset
-            else:
-                p.append(0.0)
-        return np.array(p, dtype=np.float64)
+                p += [*j.quintic, j.offset]  # q_end, t_start, duration, offset
+        return tuple(lay), p
+
+    def layout(self) -> tuple[int, ...]:
+        """The kernel's integer layout (its structure; see :func:`exp_sine_reference`).
+        Exponentials are grouped by rate in order of first appearance (each joint's sum keeps
+        its terms' order unless joints list shared rates in different orders, which can change
+        the last bit)."""
+        return self._parts()[0]
+
+    def pack(self) -> np.ndarray:
+        """The kernel's float values, in the order of :meth:`layout`."""
+        return np.array(self._parts()[1], dtype=np.float64)
 
     def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(q_d, qd_d, qdd_d)`` at time ``t``."""
         n = self.n_joints
         out = np.empty(n), np.empty(n), np.empty(n)
-        exp_sine_reference(float(t), self.pack(), *out)
+        exp_sine_reference(float(t), self.pack(), np.array(self.layout(), dtype=np.int64), *out)
         return out
 
     def check_joints(self, n: int) -> None:

@@ -13,23 +13,28 @@ from slidingmode._validate import ParameterError, nonnegative, scalar
 
 
 @njit(forceinline=True)
-def sinusoid_sum(t, p, d):
+def sinusoid_sum(t, p, lay, d):
     """``d_j = sum of amplitude * sin(omega t + phase)`` over the terms on joint ``j`` (eq 49).
 
-    ``p = (n_groups, [omega, phase, n_terms, (joint, amplitude) * n_terms] * n_groups)``, joints
-    0-based: terms with the same ``(omega, phase)`` share one ``sin`` (eq 49's 100 Hz term acts
-    on both joints, so the paper's disturbance takes 3 calls instead of 4).
+    ``lay = (n_groups, (n_terms, joint * n_terms) * n_groups)`` (integers, joints 0-based; a
+    compile-time constant in the compiled loop, see :mod:`slidingmode._layout`) and
+    ``p = ((omega, phase, amplitude * n_terms) * n_groups)``: terms with the same
+    ``(omega, phase)`` share one ``sin`` (eq 49's 100 Hz term acts on both joints, so the
+    paper's disturbance takes 3 calls instead of 4).
     """
     for i in range(d.shape[0]):
         d[i] = 0.0
-    k = 1
-    for _ in range(int(p[0])):
+    k = 0
+    j = 1
+    for _ in range(lay[0]):
         sn = math.sin(p[k] * t + p[k + 1])
-        m = int(p[k + 2])
-        k += 3
+        k += 2
+        m = lay[j]
+        j += 1
         for _ in range(m):
-            d[int(p[k])] += p[k + 1] * sn
-            k += 2
+            d[lay[j]] += p[k] * sn
+            j += 1
+            k += 1
 
 
 @dataclass(frozen=True)
@@ -65,14 +70,21 @@ class SinusoidalDisturbance:
             if t.joint > n:
                 raise ParameterError(f"disturbance term joint must be <= {n} (the arm has {n} joints), got {t.joint}")
 
+    def _parts(self) -> tuple[tuple[int, ...], list[float]]:
+        return grouped_terms(((t.omega, t.phase), t.joint - 1, t.amplitude) for t in self.terms)
+
+    def layout(self) -> tuple[int, ...]:
+        """The kernel's integer layout (see :func:`sinusoid_sum`): terms grouped by
+        ``(omega, phase)`` in order of first appearance (each joint's sum keeps its terms' order
+        unless joints list shared frequencies in different orders, which can change the last
+        bit)."""
+        return self._parts()[0]
+
     def pack(self) -> np.ndarray:
-        """The kernel's layout: terms grouped by ``(omega, phase)`` in order of first appearance
-        (each joint's sum keeps its terms' order unless joints list shared frequencies in
-        different orders, which can change the last bit)."""
-        p = grouped_terms(((t.omega, t.phase), float(t.joint - 1), t.amplitude) for t in self.terms)
-        return np.array(p, dtype=np.float64)
+        """The kernel's float values, in the order of :meth:`layout`."""
+        return np.array(self._parts()[1], dtype=np.float64)
 
     def __call__(self, t: float, n: int) -> np.ndarray:
         d = np.empty(n)
-        sinusoid_sum(float(t), self.pack(), d)
+        sinusoid_sum(float(t), self.pack(), np.array(self.layout(), dtype=np.int64), d)
         return d

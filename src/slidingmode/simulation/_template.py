@@ -35,6 +35,11 @@ NCS = 2 * N  # cos and sin of each joint angle
 WS = {ws}
 NZB = max(NZ, 1)  # buffer sizes (a zero-length state still gets a buffer)
 NCB = max(NC, 1)
+# compile-time constants: LLVM unrolls the reference's and the disturbance's sums over their
+# terms and drops the code of the other control mode
+LAYOUT_REFERENCE = {layout_reference}
+LAYOUT_DISTURBANCE = {layout_disturbance}
+SAMPLED = {sampled}  # sampled-data control (zero-order hold), else control at every stage
 '''
 
 BODY = '''
@@ -65,7 +70,7 @@ def _eval_py(law, t, x, compute_ctrl, use_held, held, p_true, p_nom, p_fr, p_dis
             joint_trig(q, csm)
             csn = csm
         if t != tlast[0]:  # time-only terms once per distinct stage time (RK4 stages 2 and 3 share one)
-            reference(t, p_ref, qr, qdr, qddr)
+            reference(t, p_ref, LAYOUT_REFERENCE, qr, qdr, qddr)
             tlast[0] = t
         nominal_dynamics(q, csn, qd, p_nom, M0, h0)
         observer_output(q, qd, z, p_obs, gh)
@@ -84,7 +89,7 @@ def _eval_py(law, t, x, compute_ctrl, use_held, held, p_true, p_nom, p_fr, p_dis
     # true plant, eq (1): M qdd = tau + tau_d - C qd - G - F
     friction(q, qd, p_fr, fr)
     if t != tlast[1]:
-        disturbance(t, p_dist, d)
+        disturbance(t, p_dist, LAYOUT_DISTURBANCE, d)
         tlast[1] = t
     for i in range(N):
         rhs[i] = tau[i] + d[i]
@@ -117,12 +122,14 @@ def run(x0, t0, dt, nsteps, method, ctrl_every, log_every, P_true, event_steps,
         L_t, L_x, L_ref, L_tau, L_s, L_gh, L_gamma, L_qdd, diag, knobs, law):
     """Integrate the closed loop with fixed steps. method: 0 = RK4, 1 = forward Euler.
 
-    ctrl_every = 0: continuous-time control (evaluated at every stage);
+    ctrl_every = 0: continuous-time control (evaluated at every stage; a loop with SAMPLED False);
     ctrl_every = m > 0: zero-order hold; the control and the observer/controller states (by
-    forward Euler over the period) are updated every m steps.
+    forward Euler over the period) are updated every m steps (a loop with SAMPLED True).
     Returns (status, step, index, value): status 0 = ok, 1 = non-finite, 2 = |x| > max_abs (at
     ``step``, in state ``index``, of value ``value``).
     """
+    if (ctrl_every > 0) != SAMPLED:
+        raise ValueError("ctrl_every does not match the control mode this loop was compiled for")
     q = stack_zeros(N, 1)
     qd = stack_zeros(N, 1)
     z = stack_zeros(NZB, 1)
@@ -197,7 +204,7 @@ def run(x0, t0, dt, nsteps, method, ctrl_every, log_every, P_true, event_steps,
         c_stage = (0.0, 0.0, 0.0, 0.0)
         bs = (1.0, 0.0, 0.0, 0.0)
         an = (0.0, 0.0, 0.0, 0.0)
-    sampled = ctrl_every > 0
+    sampled = SAMPLED
     continuous = not sampled
     Tc = dt * ctrl_every
     ev = 0

@@ -47,7 +47,8 @@ class Job:
 
     def own_loop(self) -> Loop:
         observer = self.observer or NoObserver(self.plant.n_joints)
-        return Loop.of(self.plant, self.nominal, self.controller, self.reference, observer)
+        sampled = self.options is not None and self.options.control_period is not None
+        return Loop.of(self.plant, self.nominal, self.controller, self.reference, observer, sampled=sampled)
 
 
 def shared_loops(jobs: Sequence[Job]) -> list[Loop]:

@@ -78,16 +78,20 @@ def loop_source(loop) -> tuple[str, str]:
     """Return ``(key, source)`` of the module of a :class:`~slidingmode.simulation.simulate.Loop`.
 
     A loop with several laws picks one per run by its index (``run``'s ``law``), so runs of
-    several controllers on one plant share one compiled loop."""
+    several controllers on one plant share one compiled loop. The components' layouts and the
+    control mode are constants of the module (and so part of the key)."""
     n, nz, nc, ws = loop.sizes
     refs = {alias: kernel_name(k) for alias, k in loop.kernels}
     refs.update({f"control_law_{i}": kernel_name(k) for i, k in enumerate(loop.laws)})
     imports = "\n".join(f"from {mod} import {name} as {alias}" for alias, (mod, name) in refs.items())
-    spec = repr((refs, n, nz, nc, ws, package_digest(), numba.__version__, str(numba.config.OPT),
-                 _jit.RUNTIME_UNROLL, _template.HEADER, _template.BODY))
+    layouts = dict(loop.layouts)
+    consts = {"n": n, "nz": nz, "nc": nc, "ws": ws, "sampled": bool(loop.sampled),
+              "layout_reference": tuple(layouts.get("reference", ())),
+              "layout_disturbance": tuple(layouts.get("disturbance", ()))}
+    spec = repr((refs, consts, package_digest(), numba.__version__, str(numba.config.OPT), _jit.RUNTIME_UNROLL,
+                 _template.HEADER, _template.BODY))
     key = hashlib.sha256(spec.encode()).hexdigest()[:24]
-    src = (_template.HEADER.format(key=key, imports=imports, n=n, nz=nz, nc=nc, ws=ws) + _law_dispatch(len(loop.laws))
-           + _template.BODY)
+    src = _template.HEADER.format(key=key, imports=imports, **consts) + _law_dispatch(len(loop.laws)) + _template.BODY
     return key, src
 
 

@@ -34,10 +34,10 @@ from slidingmode.simulation.simulate import SimOptions, SimulationDivergedError,
 
 
 @njit
-def _applied(t, q, qd, p_fr, p_dist, tau, fr, d, out):
+def _applied(t, q, qd, p_fr, p_dist, l_dist, tau, fr, d, out):
     """``out = tau + tau_d(t) - F(q, qd)``: the generalised force MuJoCo applies this step."""
     viscous_coulomb(q, qd, p_fr, fr)
-    sinusoid_sum(t, p_dist, d)
+    sinusoid_sum(t, p_dist, l_dist, d)
     for i in range(q.shape[0]):
         out[i] = tau[i] + d[i] - fr[i]
 
@@ -77,6 +77,7 @@ def simulate_mujoco(plant, nominal, controller, reference, *, q0, qd0, horizon: 
     data.qvel[:] = qd0
     p_nom, p_fr, p_dist = nominal.pack(), plant.friction.pack(), plant.disturbance.pack()
     p_ref, p_ctrl, p_obs = reference.pack(), controller.pack(), observer.pack()
+    l_ref, l_dist = (np.array(c.layout(), dtype=np.int64) for c in (reference, plant.disturbance))
     ref_k, nom_k, law_k = _kernel(reference, "kernel"), _kernel(nominal, "kernel"), _kernel(controller, "kernel")
     obs_out, obs_der = _kernel(observer, "output_kernel"), _kernel(observer, "deriv_kernel")
     z = observer.initial_state(q0, qd0).astype(float)
@@ -113,7 +114,7 @@ def simulate_mujoco(plant, nominal, controller, reference, *, q0, qd0, horizon: 
                                           f"is {value!r}", t, bad % n + 1, value)
         instant = k % ctrl_every == 0 and k < nsteps
         if instant or k % log_every == 0:
-            ref_k(t, p_ref, qr, qdr, qddr)
+            ref_k(t, p_ref, l_ref, qr, qdr, qddr)
             nom_k(q, trig(q), qd, p_nom, M0, h0)
             obs_out(q, qd, z_buf, p_obs, gh)
         if instant:
@@ -123,7 +124,7 @@ def simulate_mujoco(plant, nominal, controller, reference, *, q0, qd0, horizon: 
             z_buf += Tc * dz
             xc_buf[: xc.size] += Tc * dxc[: xc.size]
         if k % log_every == 0:
-            _applied(t, q, qd, p_fr, p_dist, tau, fr, d, applied)
+            _applied(t, q, qd, p_fr, p_dist, l_dist, tau, fr, d, applied)
             data.qfrc_applied[:] = applied
             mujoco.mj_forward(model, data)
             qdd = data.qacc.copy()
@@ -136,7 +137,7 @@ def simulate_mujoco(plant, nominal, controller, reference, *, q0, qd0, horizon: 
             ilog += 1
         if k == nsteps:
             break
-        _applied(t, q, qd, p_fr, p_dist, tau, fr, d, applied)
+        _applied(t, q, qd, p_fr, p_dist, l_dist, tau, fr, d, applied)
         data.qfrc_applied[:] = applied
         mujoco.mj_step(model, data)
     wall = time.perf_counter() - wall0

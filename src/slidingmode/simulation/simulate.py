@@ -157,8 +157,17 @@ class SimulationResult:
 
 @dataclass(frozen=True)
 class Loop:
-    """Which compiled loop runs a simulation: the component kernels, the control laws it holds
-    and its sizes ``(n, nz, nc, ws)`` (joints, observer states, controller states, scratch).
+    """Which compiled loop runs a simulation: the component kernels, the control laws it holds,
+    its sizes ``(n, nz, nc, ws)`` (joints, observer states, controller states, scratch), the
+    integer layouts of the components that have one (their structure, e.g. which reference
+    terms act on which joint; see :mod:`slidingmode._layout`) and whether the control is sampled.
+
+    Layouts and the control mode are compile-time constants of the loop: LLVM then unrolls the
+    reference's and the disturbance's sums (their joint sums stay in registers) and drops the
+    sampled-data code from a continuous run. On the paper run that took the loop from about
+    1.3x the hand-written monolith's time to about 1.05x (``benchmarks/bench_paper_run.py``).
+    Runs that differ only in float values (gains, masses, amplitudes, initial states) share one
+    loop; a change of structure (another term, another control mode) compiles another.
 
     A run's own loop holds its one law (:meth:`of`). :meth:`union` merges the loops of runs
     that differ only in the law into one that holds every law, sized for the largest: such runs
@@ -169,9 +178,11 @@ class Loop:
     kernels: tuple  # (alias, kernel) pairs of every component but the law, sorted by alias
     laws: tuple
     sizes: tuple[int, int, int, int]
+    layouts: tuple = ()  # (alias, tuple of ints) pairs, sorted by alias
+    sampled: bool = False
 
     @classmethod
-    def of(cls, plant, nominal, controller, reference, observer) -> Loop:
+    def of(cls, plant, nominal, controller, reference, observer, sampled: bool = False) -> Loop:
         n = plant.n_joints
         kernels = {
             "true_forward": plant.model.forward_kernel,
@@ -182,14 +193,16 @@ class Loop:
             "observer_output": observer.output_kernel,
             "observer_deriv": observer.deriv_kernel,
         }
+        layouts = (("disturbance", tuple(plant.disturbance.layout())), ("reference", tuple(reference.layout())))
         return cls(tuple(sorted((k, _unbound(v)) for k, v in kernels.items())), (_unbound(controller.kernel),),
-                   (n, observer.n_state, controller.n_state, max(controller.work_size, 1) * n))
+                   (n, observer.n_state, controller.n_state, max(controller.work_size, 1) * n), layouts,
+                   bool(sampled))
 
     @classmethod
     def union(cls, loops) -> Loop:
-        """One loop with every law of ``loops``, which must agree on every other component
-        and on ``n`` and ``nz`` (the law order is canonical, so the result does not depend on
-        the order of ``loops``)."""
+        """One loop with every law of ``loops``, which must agree on every other component,
+        on ``n`` and ``nz``, the layouts and the control mode (the law order is canonical, so
+        the result does not depend on the order of ``loops``)."""
         loops = list(loops)
         if not loops or not all(isinstance(lp, Loop) for lp in loops):
             raise ParameterError(f"Loop.union needs at least one Loop, got {loops!r}")
@@ -201,11 +214,12 @@ class Loop:
         laws = [laws[name] for name in sorted(laws)]
         nc = max(lp.sizes[2] for lp in loops)
         ws = max(lp.sizes[3] for lp in loops)
-        return cls(first.kernels, tuple(laws), (*first.sizes[:2], nc, ws))
+        return cls(first.kernels, tuple(laws), (*first.sizes[:2], nc, ws), first.layouts, first.sampled)
 
     def merge_key(self) -> tuple:
         """Loops with equal merge keys can be merged by :meth:`union`."""
-        return tuple((alias, kernel_name(k)) for alias, k in self.kernels), self.sizes[:2]
+        return (tuple((alias, kernel_name(k)) for alias, k in self.kernels), self.sizes[:2], self.layouts,
+                self.sampled)
 
     def law_index(self, controller) -> int:
         names = [kernel_name(law) for law in self.laws]
@@ -280,7 +294,7 @@ def simulate(
     models = plant.models()
     P_true = np.ascontiguousarray(np.stack([m.pack() for m in models]))
     event_steps = plant.event_steps(options.dt)
-    own = Loop.of(plant, nominal, controller, reference, observer)
+    own = Loop.of(plant, nominal, controller, reference, observer, sampled=ctrl_every > 0)
     if loop is None:
         loop = own
     elif not isinstance(loop, Loop):
