@@ -34,7 +34,8 @@ def _pixels(path):
 @pytest.mark.parametrize(("which", "workers"), [("paper", 1), ("all", 2)])
 def test_a_reused_canvas_draws_every_figure_as_a_new_figure_would(sun2022_run, tmp_path, which, workers):
     """figure_sets draws a set's figures on one canvas per task, one after the other (all six
-    on one with one worker; reproduce's two groups with two): each must come out pixel for
+    on one, as reproduce draws each of its two sets; one set split in two groups on two
+    workers): each must come out pixel for
     pixel as the same figure drawn alone in a new one (nothing left over from the previous
     figure: lines, colours, limits, the torque note, the insets of Figs 4-7)."""
     run = sun2022_run
