@@ -239,3 +239,19 @@ def test_report_of_the_paper_run_has_every_verdict_and_table1(sun2022_run):
     assert "(reconstruction)" in sun2022_run.scenario.controller("yang2011").label
     assert "(reconstruction)" in sun2022_run.scenario.controller("boukattaya2018").label
     assert "## The singularity of conventional TSMC (Remark 1)" in text
+
+
+def test_the_theory_runs_share_the_scenarios_loop_and_the_nominal_one_is_undisturbed(sun2022):
+    """reproduce compiles one loop: the theory's runs must share the controllers' (a plant
+    without disturbance terms has another layout, so another loop, 16-20 s of compile). The
+    nominal run's disturbance is the scenario's scaled to zero: exactly 0 at every time."""
+    from slidingmode.experiment import scenario_jobs
+    from slidingmode.simulation import shared_loops
+    from slidingmode.simulation.compose import loop_source
+
+    jobs = theory.theory_jobs(sun2022)
+    quiet = jobs["nominal"].plant.disturbance
+    for t in (0.0, 0.00123, 0.3, 7.7, 19.99):
+        assert np.all(quiet(t, 2) == 0.0)
+    everything = [*scenario_jobs(sun2022, sun2022.controllers), *jobs.values()]
+    assert len({loop_source(lp)[0] for lp in shared_loops(everything)}) == 1

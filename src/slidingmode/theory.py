@@ -140,8 +140,10 @@ def theory_jobs(sc, base_id: str = "rnftsmc") -> dict:
     """
     base = _check_nftsmc(sc.controller(base_id).controller)
     none = NoObserver(sc.nominal.n_joints)
+    # the disturbance scaled to zero adds exactly 0 and keeps its layout: the same compiled loop
+    nominal = TruePlant(sc.nominal, disturbance=sc.plant.disturbance.scaled(0.0))
     return {
-        "nominal": Job(TruePlant(sc.nominal), sc.nominal, replace(base, switching=Sign()), sc.reference,
+        "nominal": Job(nominal, sc.nominal, replace(base, switching=Sign()), sc.reference,
                        sc.q0, sc.qd0, sc.horizon, none, sc.options),
         "no_observer": Job(sc.plant, sc.nominal, base, sc.reference, sc.q0, sc.qd0, sc.horizon, none, sc.options),
     }

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numba import njit
@@ -69,6 +69,13 @@ class SinusoidalDisturbance:
         for t in self.terms:
             if t.joint > n:
                 raise ParameterError(f"disturbance term joint must be <= {n} (the arm has {n} joints), got {t.joint}")
+
+    def scaled(self, factor: float) -> SinusoidalDisturbance:
+        """Every amplitude times ``factor``. The layout stays, so the scaled disturbance runs in
+        the same compiled loop; ``scaled(0.0)`` is no disturbance (every term adds exactly 0)
+        without compiling another loop."""
+        k = scalar("disturbance scale", factor)
+        return SinusoidalDisturbance(tuple(replace(t, amplitude=t.amplitude * k) for t in self.terms))
 
     def _parts(self) -> tuple[tuple[int, ...], list[float]]:
         return grouped_terms(((t.omega, t.phase), t.joint - 1, t.amplitude) for t in self.terms)

@@ -153,8 +153,7 @@ def perturbed_jobs(sc, values: dict) -> list[Job]:
         plant = replace(plant, model=plant.model.scaled(values["plant_scale"]))
     if "disturbance_scale" in values:
         k = values["disturbance_scale"]
-        terms = tuple(replace(term, amplitude=term.amplitude * k) for term in plant.disturbance.terms)
-        plant = replace(plant, disturbance=replace(plant.disturbance, terms=terms))
+        plant = replace(plant, disturbance=plant.disturbance.scaled(k))
     if "load_value" in values or "load_time" in values:
         if not plant.events:
             raise ParameterError("sweep.load_value/load_time need a timed event in the scenario's plant")
