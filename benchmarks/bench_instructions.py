@@ -50,8 +50,18 @@ def child(which: str, horizon: float, out: Path) -> None:
         dispatcher = mono.mono_run
     cres = dispatcher.overloads[dispatcher.signatures[0]]
     address = cres.library.get_pointer_to_function(cres.fndesc.llvm_func_name)
-    (out / "code.bin").write_bytes(ctypes.string_at(address, 0x8000))
+    (out / "code.bin").write_bytes(ctypes.string_at(address, min(0x8000, _mapped_after(address))))
     (out / "address").write_text(hex(address))
+
+
+def _mapped_after(address: int) -> int:
+    """Bytes from ``address`` to the end of its memory mapping (the code is dumped up to there:
+    a function near the end of its mapping must not be read past it)."""
+    for line in Path("/proc/self/maps").read_text().splitlines():
+        lo, hi = (int(x, 16) for x in line.split()[0].split("-"))
+        if lo <= address < hi:
+            return hi - address
+    raise RuntimeError(f"address {address:#x} is not mapped")
 
 
 def self_costs(cgfile: Path, address: int) -> collections.Counter:

@@ -1,6 +1,6 @@
 """Source template of the compiled closed loop; :mod:`slidingmode.simulation.compose` fills in
-the component imports, the law dispatch and the sizes and writes the result as a module numba
-can cache.
+the component imports, the law dispatch, the sizes, the components' layouts and the control mode
+and writes the result as a module numba can cache.
 
 Speed rules (measured, see ``shared/specs/engine.md`` and ``benchmarks/``): the hot path creates
 no array views and passes no reference-counted arrays (buffers are stack arrays of fixed shape,
@@ -12,7 +12,10 @@ component a cold compile took 83 s instead of 19 s) merges them into the stage e
 law dispatch, are inlined at numba's IR level: each has a single call site and a body of calls,
 so this copies little and spares compiling and optimizing them as functions of their own (about
 10 % of a cold compile). The first RK stage of a step is at (t_k, x_k), so it also serves the
-log and the sampled control's instants (no extra evaluation per logged step).
+log and the sampled control's instants (no extra evaluation per logged step). Structure is a
+compile-time constant, values are not: the reference's and the disturbance's layouts (which
+terms act on which joint) and ``SAMPLED`` let LLVM unroll those sums into registers and drop
+the other control mode's code (on the paper run: from about 1.3x the monolith to about 1.05x).
 """
 
 HEADER = '''\

@@ -1,8 +1,9 @@
 """Compose component kernels into one compiled closed loop that numba caches on disk.
 
 The loop's source is generated as a module file whose name is a hash of everything its
-machine code depends on: the kernels it imports, the sizes, the source of every file of this
-package, the numba version, its optimization level (``NUMBA_OPT``; ``NUMBA_OPT=max`` costs
+machine code depends on: the kernels it imports, the sizes, the components' integer layouts and
+the control mode (module constants, so LLVM specialises the code to them), the source of every
+file of this package, the numba version, its optimization level (``NUMBA_OPT``; ``NUMBA_OPT=max`` costs
 about 10 % more compile time and measured no faster within this host's noise) and the
 unrolling setting of :mod:`slidingmode._jit`. numba's own cache checks only the caller's file,
 so a kernel edited in another file would otherwise be served stale; with the hash, an edit
