@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from numba import njit
@@ -165,6 +166,7 @@ class Reference:
     def n_joints(self) -> int:
         return len(self.joints)
 
+    @cached_property  # the parameters are frozen; Python-level calls (per RK stage in a NumPy loop) reuse it
     def _parts(self) -> tuple[tuple[int, ...], list[float]]:
         layout, values = grouped_terms(((r,), i, c) for i, j in enumerate(self.joints) for c, r in j.exponentials)
         lay = list(layout)
@@ -185,17 +187,18 @@ class Reference:
         Exponentials are grouped by rate in order of first appearance (each joint's sum keeps
         its terms' order unless joints list shared rates in different orders, which can change
         the last bit)."""
-        return self._parts()[0]
+        return self._parts[0]
 
     def pack(self) -> np.ndarray:
         """The kernel's float values, in the order of :meth:`layout`."""
-        return np.array(self._parts()[1], dtype=np.float64)
+        return np.array(self._parts[1], dtype=np.float64)
 
     def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(q_d, qd_d, qdd_d)`` at time ``t``."""
         n = self.n_joints
         out = np.empty(n), np.empty(n), np.empty(n)
-        exp_sine_reference(float(t), self.pack(), np.array(self.layout(), dtype=np.int64), *out)
+        lay, p = self._parts
+        exp_sine_reference(float(t), np.array(p, dtype=np.float64), np.array(lay, dtype=np.int64), *out)
         return out
 
     def check_joints(self, n: int) -> None:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from functools import cached_property
 
 import numpy as np
 from numba import njit
@@ -77,6 +78,7 @@ class SinusoidalDisturbance:
         k = scalar("disturbance scale", factor)
         return SinusoidalDisturbance(tuple(replace(t, amplitude=t.amplitude * k) for t in self.terms))
 
+    @cached_property  # the parameters are frozen; Python-level calls (per RK stage in a NumPy loop) reuse it
     def _parts(self) -> tuple[tuple[int, ...], list[float]]:
         return grouped_terms(((t.omega, t.phase), t.joint - 1, t.amplitude) for t in self.terms)
 
@@ -85,13 +87,14 @@ class SinusoidalDisturbance:
         ``(omega, phase)`` in order of first appearance (each joint's sum keeps its terms' order
         unless joints list shared frequencies in different orders, which can change the last
         bit)."""
-        return self._parts()[0]
+        return self._parts[0]
 
     def pack(self) -> np.ndarray:
         """The kernel's float values, in the order of :meth:`layout`."""
-        return np.array(self._parts()[1], dtype=np.float64)
+        return np.array(self._parts[1], dtype=np.float64)
 
     def __call__(self, t: float, n: int) -> np.ndarray:
         d = np.empty(n)
-        sinusoid_sum(float(t), self.pack(), np.array(self.layout(), dtype=np.int64), d)
+        lay, p = self._parts
+        sinusoid_sum(float(t), np.array(p, dtype=np.float64), np.array(lay, dtype=np.int64), d)
         return d
