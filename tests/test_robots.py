@@ -211,3 +211,18 @@ def test_crba_keeps_the_rotational_inertia_of_a_massless_link():
         a = massless.with_params(forward_algorithm="aba").forward(q, qd, tau)
         c = massless.with_params(forward_algorithm="crba").forward(q, qd, tau)
         assert _rel(c, a) < 1e-12
+
+
+def test_the_mujoco_comparison_runs_our_loop_with_sampled_control(sun2022):
+    """``reproduce --mujoco``: the comparison's run on our loop samples the control, so it needs
+    a loop compiled for sampled control (the scenario's own runs are continuous: that loop is
+    refused, as it once was here)."""
+    from dataclasses import replace
+
+    from slidingmode import metrics
+    from slidingmode.experiment import mujoco_comparison
+
+    out = mujoco_comparison(replace(sun2022, horizon=0.3))
+    assert set(out) == {"analytic_sampled", "mujoco"}
+    assert out["analytic_sampled"].stats["control_period"] == 1e-3
+    np.testing.assert_allclose(metrics.iae(out["mujoco"]), metrics.iae(out["analytic_sampled"]), rtol=1e-2)

@@ -90,18 +90,18 @@ def mujoco_comparison(sc: Scenario, cid: str = "rnftsmc", control_period: float 
     (MuJoCo holds friction and the disturbance over its step)."""
     from dataclasses import replace
 
-    from slidingmode.simulation import shared_loops, simulate
+    from slidingmode.simulation import simulate
     from slidingmode.simulation.mujoco_sim import simulate_mujoco
 
     spec = sc.controller(cid)
-    # the loop run_scenario compiled for all the scenario's controllers: no extra compile
-    loop = shared_loops(scenario_jobs(sc))[[s.id for s in sc.controllers].index(cid)]
+    # the run's own loop, with sampled control: not the scenario's (continuous) loop, since the
+    # control mode is compiled in; on first use this compiles a one-law loop (about 10 s)
     refine = (5 if sc.options.dt > 1e-4 else 1) if refine is None else refine
     out = {}
     for suffix, dt in (("sampled", sc.options.dt), ("fine", sc.options.dt / refine))[: 1 + (refine > 1)]:
         opts = replace(sc.options, dt=dt, control_period=control_period)
         kw = dict(q0=sc.q0, qd0=sc.qd0, horizon=sc.horizon, observer=spec.observer, options=opts)
-        out[f"analytic_{suffix}"] = simulate(sc.plant, sc.nominal, spec.controller, sc.reference, loop=loop, **kw)
+        out[f"analytic_{suffix}"] = simulate(sc.plant, sc.nominal, spec.controller, sc.reference, **kw)
         out["mujoco" if suffix == "sampled" else "mujoco_fine"] = simulate_mujoco(
             sc.plant, sc.nominal, spec.controller, sc.reference, **kw)
     return out
