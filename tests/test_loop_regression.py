@@ -108,6 +108,6 @@ def test_a_loop_of_the_other_control_mode_is_refused(sun2022):
 
     spec = sun2022.controller("rnftsmc")
     args = (sun2022.plant, sun2022.nominal, spec.controller, sun2022.reference, spec.observer)
-    with pytest.raises(ParameterError, match="does not hold this run"):
+    with pytest.raises(ParameterError, match=r"does not hold this run.*control is sampled, the loop's continuous"):
         simulate(*args[:4], q0=sun2022.q0, qd0=sun2022.qd0, horizon=0.01, observer=spec.observer,
                  options=SimOptions(control_period=1e-3), loop=Loop.of(*args, sampled=False))

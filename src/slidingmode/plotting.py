@@ -209,16 +209,16 @@ def _draw(task: tuple[int, tuple[str, ...]]) -> dict[str, Path]:
 
 def figure_sets(run, sets, workers: int = 1, alongside: Callable[[], object] | None = None) -> list[dict[str, Path]]:
     """Write Figs 2-7 once per ``(out, controllers, formats)`` in ``sets`` as ``out/figK.<ext>``,
-    in one pool of ``workers`` forked processes. Each task draws on one reused canvas: with at
-    least as many sets as workers a task is a whole set (a canvas costs about a fifth of a
-    figure; ``reproduce``'s two sets on two workers: 0.6 CPU-seconds less than splitting both),
+    in one pool of ``workers`` forked processes. Each task draws on one reused canvas: when the
+    sets divide evenly among the workers a task is a whole set (a canvas costs about a fifth of
+    a figure; ``reproduce``'s two sets on two workers: 0.6 CPU-seconds less than splitting both),
     else each set is split into ``workers`` tasks of about equal drawing time.
     ``alongside``: work for this process meanwhile (with one worker: before the figures); if it
     fails, the figures under way are finished before its error is raised, so no partial file
     is left. Returns the paths written, one dict per set."""
     global _JOB
     sets = [(Path(out), controllers, tuple(formats)) for out, controllers, formats in sets]
-    per_set = 1 if len(sets) >= workers else max(workers, 1)
+    per_set = 1 if len(sets) % max(workers, 1) == 0 else max(workers, 1)
     tasks = [(i, keys) for i in range(len(sets)) for keys in _split(per_set)]
     _JOB = (run, sets)
     try:

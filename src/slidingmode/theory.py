@@ -134,8 +134,8 @@ def theory_jobs(sc, base_id: str = "rnftsmc") -> dict:
     """The extra runs the bounds need, as :class:`~slidingmode.simulation.Job` s, built from the
     scenario's ``base_id`` controller (an NFTSMC with the robust sat):
 
-    - ``nominal``: eq (8) with ``sign`` on the nominal plant, without friction, disturbance or
-      events (the case of eq 14), no observer;
+    - ``nominal``: eq (8) with ``sign`` on the nominal plant, without friction or events and with
+      the scenario's disturbance scaled to zero (the case of eq 14), no observer;
     - ``no_observer``: the ``base_id`` law without its observer on the scenario's true plant (eq 35).
     """
     base = _check_nftsmc(sc.controller(base_id).controller)

@@ -178,8 +178,8 @@ class Loop:
     kernels: tuple  # (alias, kernel) pairs of every component but the law, sorted by alias
     laws: tuple
     sizes: tuple[int, int, int, int]
-    layouts: tuple = ()  # (alias, tuple of ints) pairs, sorted by alias
-    sampled: bool = False
+    layouts: tuple  # (alias, tuple of ints) pairs, sorted by alias
+    sampled: bool
 
     @classmethod
     def of(cls, plant, nominal, controller, reference, observer, sampled: bool = False) -> Loop:
@@ -220,6 +220,26 @@ class Loop:
         """Loops with equal merge keys can be merged by :meth:`union`."""
         return (tuple((alias, kernel_name(k)) for alias, k in self.kernels), self.sizes[:2], self.layouts,
                 self.sampled)
+
+    def mismatch(self, own: Loop) -> str:
+        """What keeps this loop from running a simulation whose own loop is ``own`` ("" if
+        nothing does)."""
+        if self.covers(own):
+            return ""
+        why = []
+        if own.sampled != self.sampled:
+            mode = {True: "sampled", False: "continuous"}
+            why.append(f"the run's control is {mode[own.sampled]}, the loop's {mode[self.sampled]} (Loop.of(..., "
+                       f"sampled={own.sampled}))")
+        if own.layouts != self.layouts:
+            why.append(f"component layouts differ: the run's {own.layouts}, the loop's {self.layouts}")
+        if own.merge_key()[:2] != self.merge_key()[:2]:
+            why.append("other component kernels or sizes")
+        if kernel_name(own.laws[0]) not in [kernel_name(law) for law in self.laws]:
+            why.append(f"no kernel for the law {kernel_name(own.laws[0])[1]}")
+        if own.sizes[2] > self.sizes[2] or own.sizes[3] > self.sizes[3]:
+            why.append("the controller's state or scratch is larger than the loop's")
+        return "; ".join(why)
 
     def law_index(self, controller) -> int:
         names = [kernel_name(law) for law in self.laws]
@@ -300,8 +320,8 @@ def simulate(
     elif not isinstance(loop, Loop):
         raise ParameterError(f"loop must be a slidingmode.simulation.Loop or None, got {type(loop).__name__}")
     elif not loop.covers(own):
-        raise ParameterError("loop does not hold this run's components (build it with Loop.union of this run's "
-                             "Loop.of)")
+        raise ParameterError(f"loop does not hold this run's components: {loop.mismatch(own)} (build it with "
+                             "Loop.union of this run's Loop.of)")
     nz, nc, nd = observer.n_state, controller.n_state, controller.n_diag
     t_build = time.perf_counter()
     run = compiled_loop(loop)
