@@ -15,7 +15,7 @@ so this copies little and spares compiling and optimizing them as functions of t
 log and the sampled control's instants (no extra evaluation per logged step). Structure is a
 compile-time constant, values are not: the reference's and the disturbance's layouts (which
 terms act on which joint) and ``SAMPLED`` let LLVM unroll those sums into registers and drop
-the other control mode's code (on the paper run: from about 1.3x the monolith to about 1.05x).
+the other control mode's code (on the paper run: from about 1.3x the monolith to 1.01-1.07x).
 """
 
 HEADER = '''\

@@ -165,7 +165,7 @@ class Loop:
     Layouts and the control mode are compile-time constants of the loop: LLVM then unrolls the
     reference's and the disturbance's sums (their joint sums stay in registers) and drops the
     sampled-data code from a continuous run. On the paper run that took the loop from about
-    1.3x the hand-written monolith's time to about 1.05x (``benchmarks/bench_paper_run.py``).
+    1.3x the hand-written monolith's time to 1.01-1.07x (``benchmarks/bench_paper_run.py``).
     Runs that differ only in float values (gains, masses, amplitudes, initial states) share one
     loop; a change of structure (another term, another control mode) compiles another.
 
