@@ -47,7 +47,7 @@ class Job:
 
     def own_loop(self) -> Loop:
         observer = self.observer or NoObserver(self.plant.n_joints)
-        sampled = self.options is not None and self.options.control_period is not None
+        sampled = (self.options or SimOptions()).sampled
         return Loop.of(self.plant, self.nominal, self.controller, self.reference, observer, sampled=sampled)
 
 

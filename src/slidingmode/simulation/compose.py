@@ -87,8 +87,7 @@ def loop_source(loop) -> tuple[str, str]:
     imports = "\n".join(f"from {mod} import {name} as {alias}" for alias, (mod, name) in refs.items())
     layouts = dict(loop.layouts)
     consts = {"n": n, "nz": nz, "nc": nc, "ws": ws, "sampled": bool(loop.sampled),
-              "layout_reference": tuple(layouts.get("reference", ())),
-              "layout_disturbance": tuple(layouts.get("disturbance", ()))}
+              "layout_reference": tuple(layouts["reference"]), "layout_disturbance": tuple(layouts["disturbance"])}
     spec = repr((refs, consts, package_digest(), numba.__version__, str(numba.config.OPT), _jit.RUNTIME_UNROLL,
                  _template.HEADER, _template.BODY))
     key = hashlib.sha256(spec.encode()).hexdigest()[:24]

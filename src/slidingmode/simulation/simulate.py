@@ -93,6 +93,11 @@ class SimOptions:
                 raise ParameterError("delay, q_noise, q_quantum and velocity_filter need sampled control: "
                                      "set control_period (a whole multiple of dt)")
 
+    @property
+    def sampled(self) -> bool:
+        """Whether the control is sampled (zero-order hold) rather than computed at every stage."""
+        return self.control_period is not None
+
     def measures(self) -> bool:
         """Whether the controller sees a measured state rather than the true one."""
         return bool(np.any(np.asarray(self.q_noise) > 0) or np.any(np.asarray(self.q_quantum) > 0)
@@ -224,8 +229,6 @@ class Loop:
     def mismatch(self, own: Loop) -> str:
         """What keeps this loop from running a simulation whose own loop is ``own`` ("" if
         nothing does)."""
-        if self.covers(own):
-            return ""
         why = []
         if own.sampled != self.sampled:
             mode = {True: "sampled", False: "continuous"}
@@ -250,9 +253,7 @@ class Loop:
 
     def covers(self, own: Loop) -> bool:
         """Whether this loop can run a simulation whose own loop is ``own``."""
-        return (own.merge_key() == self.merge_key()
-                and kernel_name(own.laws[0]) in [kernel_name(law) for law in self.laws]
-                and own.sizes[2] <= self.sizes[2] and own.sizes[3] <= self.sizes[3])
+        return not self.mismatch(own)
 
 
 def _unbound(kernel):
@@ -314,7 +315,7 @@ def simulate(
     models = plant.models()
     P_true = np.ascontiguousarray(np.stack([m.pack() for m in models]))
     event_steps = plant.event_steps(options.dt)
-    own = Loop.of(plant, nominal, controller, reference, observer, sampled=ctrl_every > 0)
+    own = Loop.of(plant, nominal, controller, reference, observer, sampled=options.sampled)
     if loop is None:
         loop = own
     elif not isinstance(loop, Loop):
