@@ -235,6 +235,15 @@ class _Writer:
         return self.imports[key]
 
 
+    def alias_class(self, cls: type) -> str:
+        """The name under which the loop imports the module-level class ``cls``."""
+        key = (cls.__module__, cls.__qualname__)
+        if key not in self.imports:
+            name = cls.__qualname__
+            self.imports[key] = name if name not in self.imports.values() else f"{name}_{len(self.imports)}"
+        return self.imports[key]
+
+
 def _segment(var: str, offset: int, size: int) -> str:
     return f"segment({var}, {offset}, {size})"
 
@@ -318,10 +327,16 @@ def slots_source(loop: Loop) -> str:
         """``name(p)``: a model's packed row as its kernel receives it (its gains, or the row)."""
         if not isinstance(model, Component):
             return f'@kernel\ndef {name}(p):\n    """The packed parameters, as the kernel reads them."""\n    return p\n'
-        gcls = type(model).Gains
+        mcls = type(model)
+        gcls = mcls.Gains
         if gcls not in classes:  # one class per model class: the nominal and the true arm share their kernel's code
             classes[gcls] = gname = gcls.__name__ if gcls.__name__ not in classes.values() else f"{gcls.__name__}_2"
-            gains_src.append(f'{gname} = collections.namedtuple("{gname}", {list(gcls._fields)!r})')
+            if mcls.__qualname__.isidentifier():
+                # the model's own class, not a copy: every loop of a process passes the same type
+                # to the model's kernels, which numba then compiles once per process, not per loop
+                gains_src.append(f"{gname} = {w.alias_class(mcls)}.Gains")
+            else:  # a class the loop cannot import (defined in a function): a copy with its fields
+                gains_src.append(f'{gname} = collections.namedtuple("{gname}", {list(gcls._fields)!r})')
         fields = ", ".join(f"p[{o}]" if k == 0 else _segment("p", o, k) for _, o, k in model.layout())
         return (f'@kernel\ndef {name}(p):\n    """The packed parameters as the kernel receives them."""\n'
                 f"    return {classes[gcls]}({fields})\n")

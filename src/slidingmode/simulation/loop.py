@@ -54,7 +54,7 @@ from slidingmode.control.reaching import sun26_reaching  # noqa: E402
 from slidingmode.control.surfaces import nftsm_surface  # noqa: E402
 from slidingmode.control.switching import robust_sat_switch  # noqa: E402
 from slidingmode.observers.ndob import ndob_deriv, ndob_output  # noqa: E402
-from slidingmode.plants.arm2 import arm2_dynamics, arm2_forward  # noqa: E402
+from slidingmode.plants.arm2 import TwoLinkArm, arm2_dynamics, arm2_forward  # noqa: E402
 from slidingmode.plants.disturbance import sinusoid_sum  # noqa: E402
 from slidingmode.plants.friction import viscous_coulomb  # noqa: E402
 from slidingmode.reference import exp_sine_reference  # noqa: E402
@@ -75,7 +75,7 @@ LAYOUT_DISTURBANCE = (3, 2, 0, 1, 1, 0, 1, 1)  # see slidingmode.plants.disturba
 LAW_TORQUE = (False,)  # per law: it writes the torque itself
 OBS_ACCEL = (False, False)  # per observer: its estimate is an acceleration (the loop applies M0)
 
-TwoLinkArmGains = collections.namedtuple("TwoLinkArmGains", ["m1", "m2", "l1", "l2", "J1", "J2", "g"])
+TwoLinkArmGains = TwoLinkArm.Gains
 
 
 @kernel
