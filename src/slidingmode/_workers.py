@@ -46,6 +46,10 @@ def worker_signals() -> None:
     """Ctrl-C is the parent's to handle (it stops its pools); SIGTERM, which the parent sends when
     it stops a pool, ends the worker through ``SystemExit``, so ``finally`` blocks run (no
     temporary file is left) and nothing is printed. A forked worker would otherwise inherit the
-    command line's own SIGTERM handler and print its traceback."""
+    command line's own SIGTERM handler and print its traceback. The ``SystemExit`` is not lost
+    to a callback whose exceptions Python ignores (:mod:`slidingmode._signals`)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, _exit_143)
+    from slidingmode._signals import guard_process
+
+    guard_process((signal.SIGTERM,))  # a SystemExit that lands in a callback (an import lock's) is not lost

@@ -340,12 +340,17 @@ def main(argv: list[str] | None = None) -> int:
 
     if threading.current_thread() is threading.main_thread():
         previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    from slidingmode._signals import guarded_signals
+
     try:
-        if args.fn is _run:
-            return _run(args, fb, argv)
-        if args.fn in (_sweep, _tune, _study):  # a progress bar over their count, unless --quiet
-            return args.fn(args, fb)
-        return args.fn(args)
+        # the interrupts' exceptions reach the clauses below even when the signal comes while
+        # Python runs a callback that ignores exceptions (a gc or weakref callback, a __del__)
+        with guarded_signals():
+            if args.fn is _run:
+                return _run(args, fb, argv)
+            if args.fn in (_sweep, _tune, _study):  # a progress bar over their count, unless --quiet
+                return args.fn(args, fb)
+            return args.fn(args)
     except KeyboardInterrupt:
         print("slidingmode: interrupted", file=sys.stderr)
         return 130
