@@ -29,17 +29,45 @@ CHILD = textwrap.dedent("""
         sys.exit(130)
 """)
 
+# the signal comes while Python runs a gc callback in this process's main thread, as it did in CI
+# with Dask's scheduler's callback: the KeyboardInterrupt raised there was printed as "Exception
+# ignored in: <function GCDiagnosis._gc_callback ...>" and dropped, and the sweep ran to its end (exit
+# 0). SIGUSR1 arms it: the next collection's callback raises the signal, whose handler runs in there.
+IN_GC_CALLBACK = textwrap.dedent("""
+    import gc, signal, sys, threading, time
+    signal.signal(signal.SIGTERM, lambda *a: sys.exit(143))
+
+    def fire(phase, info):
+        if armed and not fired and threading.current_thread() is threading.main_thread():
+            fired.append(1)
+            signal.raise_signal(SIGNAL)
+            time.sleep(0.05)  # the handler runs in here, in the gc callback
+
+    def arm(*args):
+        armed.append(1)
+        gc.collect()  # the callbacks run now, in this thread
+
+    armed, fired = [], []
+    gc.callbacks.append(fire)
+    signal.signal(signal.SIGUSR1, arm)
+    try:
+        {call}
+    except KeyboardInterrupt:
+        print("slidingmode: interrupted", file=sys.stderr, flush=True)
+        sys.exit(130)
+""")
+
 SWEEP = ("from slidingmode.scenario import load_scenario; from slidingmode.studies.sweep import run_sweep; "
          "run_sweep(load_scenario({path!r}), 12, 11, {out!r}, workers={workers}, chunk=2, figures=False, progress=False)")
 TUNE = ("from slidingmode.scenario import load_scenario; from slidingmode.studies.tune import run_tune; "
         "run_tune(load_scenario({path!r}), 'ctc_pd', 8, {out!r}, seed=4, batch=4, workers={workers}, progress=False)")
 
 
-def _interrupt(call: str, started, sig: int, group: bool, workers: int):
-    """Run ``call`` in a child in its own session; once ``started()``, send ``sig`` (to the
-    process group: a terminal's Ctrl-C; or to the child alone: ``kill``). Returns the exit code,
-    the seconds it took to exit, its stderr and the descendants it had."""
-    p = subprocess.Popen([sys.executable, "-c", CHILD.format(call=call)], cwd=ROOT, stdout=subprocess.PIPE,
+def _interrupt(call: str, started, sig: int, group: bool, workers: int, child: str = CHILD):
+    """Run ``call`` in a child (``child``) in its own session; once ``started()``, send ``sig``
+    (to the process group: a terminal's Ctrl-C; or to the child alone: ``kill``). Returns the
+    exit code, the seconds it took to exit, its stderr and the descendants it had."""
+    p = subprocess.Popen([sys.executable, "-c", child.format(call=call)], cwd=ROOT, stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, text=True, start_new_session=True)
     try:
         deadline = time.time() + 300
@@ -167,3 +195,18 @@ def test_interrupted_tuning_ends_cleanly_and_resumes(tune_file, tune_full, tmp_p
     assert time.perf_counter() - t0 < 60
     for key in ("trials", "best"):
         assert again["paths"][key].read_bytes() == full["paths"][key].read_bytes(), key
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["sigint", "sigterm"])
+def test_an_interrupt_that_lands_in_a_gc_callback_still_ends_the_sweep(sweep_file, tmp_path, sig):
+    """Deterministically, the moment of the CI failure: the signal's handler runs inside a gc
+    callback, where its exception is swallowed; the sweep must end all the same, as quietly.
+    (A tuning run is not shown: the signals that come during its database calls are held
+    there and acted on after each, in ordinary code.)"""
+    out = tmp_path / "interrupted"
+    call = SWEEP.format(path=str(sweep_file), out=str(out), workers=2)
+    child = IN_GC_CALLBACK.replace("SIGNAL", str(int(sig)))
+    code, took, err, left = _interrupt(call, lambda: list((out / "chunks").glob("*.parquet")), signal.SIGUSR1,
+                                       False, 2, child=child)
+    _check_interrupted(code, took, err, left, sig, out, 2)
+    assert not (out / "runs.parquet").exists()

@@ -19,7 +19,10 @@ tasks, terminates its local workers and closes its client and cluster (a fractio
 at most :data:`CLOSE_TIMEOUT` each), so no worker process outlives it. A local
 cluster's worker processes block SIGINT: a Ctrl-C in the terminal, which the whole process
 group receives, interrupts this process alone, and the workers are shut down by it rather
-than each printing a ``KeyboardInterrupt`` traceback of its own. An exception of the package
+than each printing a ``KeyboardInterrupt`` traceback of its own. While the pool is entered, an
+interrupt's exception is not lost when the signal comes during a callback whose exceptions
+Python ignores (the scheduler's gc callback runs in this process;
+:func:`slidingmode._signals.guarded_signals`). An exception of the package
 raised in a task reaches the caller as itself, with its message and fields
 (:mod:`slidingmode.errors`).
 """
@@ -33,6 +36,7 @@ import sys
 import threading
 from collections.abc import Callable, Iterator, Sequence
 
+from slidingmode._signals import guarded_signals
 from slidingmode._validate import ParameterError, integer
 from slidingmode.params import import_paths
 from slidingmode.simulation.batch import default_workers
@@ -62,6 +66,7 @@ class TaskPool:
         self.timeout = timeout  # s, to reach the scheduler
         self.workers = default_workers() if workers is None else workers
         self._client = self._cluster = None
+        self._guard = contextlib.ExitStack()
         self._depth = 0  # entered how many times: a study shares one pool among its sweeps and tunings
 
     @property
@@ -69,11 +74,16 @@ class TaskPool:
         return self.scheduler is None and self.workers == 1
 
     def __enter__(self) -> TaskPool:
-        if self.in_process or self._depth > 0:
+        if self._depth > 0:
             self._depth += 1
             return self
-        distributed = _dask()
+        guard = contextlib.ExitStack()  # the interrupts' exceptions are not lost to a callback (Dask's gc one)
+        guard.enter_context(guarded_signals())
+        if self.in_process:
+            self._guard, self._depth = guard, 1
+            return self
         try:
+            distributed = _dask()
             if self.scheduler is not None:
                 try:
                     self._client = distributed.Client(self.scheduler, timeout=f"{self.timeout}s")
@@ -95,9 +105,10 @@ class TaskPool:
 
                 self._client.register_plugin(ImportFolders(folders), name="slidingmode-import-folders")
         except BaseException:
-            self._close(abort=True)
+            with guard:
+                self._close(abort=True)
             raise
-        self._depth = 1
+        self._guard, self._depth = guard, 1
         return self
 
     def _close(self, abort: bool = False) -> None:
@@ -141,7 +152,9 @@ class TaskPool:
     def __exit__(self, exc_type, exc, tb) -> None:
         self._depth = max(self._depth - 1, 0)
         if self._depth == 0:
-            self._close(abort=exc_type is not None)
+            guard, self._guard = self._guard, contextlib.ExitStack()
+            with guard:  # then a signal held till the pool closed is raised
+                self._close(abort=exc_type is not None)
 
     @property
     def capacity(self) -> int:
