@@ -121,29 +121,53 @@ def _after_first_trial(server, study: str, action):
     return t, seen
 
 
+class _Logged(logging.Handler):
+    """Sets ``seen`` once a record containing ``text`` is logged."""
+
+    def __init__(self, text: str):
+        super().__init__(logging.WARNING)
+        self.text = text
+        self.seen = threading.Event()
+
+    def emit(self, record):
+        if self.text in record.getMessage():
+            self.seen.set()
+
+
 def test_tuning_rides_out_a_server_restart(postgres_server, tmp_path, caplog, capfd):
     """The server stops (fast shutdown: connections dropped) after the first trial, stays down
-    for 2 s and comes back; the run retries through it to the trials of an undisturbed run."""
+    until the run has met the outage (a storage call failed and is being retried; at least 2 s)
+    and comes back; the run retries through it to the trials of an undisturbed run."""
     caplog.set_level(logging.WARNING, logger="slidingmode")
     sc = _scenario("restart")
-    # one short run per trial, so the main thread meets the outage between runs (a run lasting the whole
-    # outage would let the pool's pre-ping reconnect without any retry)
+    # one short run per trial, so the main thread meets the outage between runs
     kw = dict(seed=4, batch=2, workers=1, samples=0, progress=False)
     lite = run_tune(sc, "ctc_pd", 12, tmp_path / "lite", **kw)  # undisturbed (SQLite: the same trials as PostgreSQL)
 
+    retrying = _Logged("retrying for up to")
+    log = logging.getLogger("slidingmode.studies.storage")
+    met = {}
+
     def outage():
+        t0 = time.time()
         postgres_server.stop()
-        time.sleep(2.0)
+        # down until a storage call has failed: an outage that fell between two calls (a run lasting
+        # all of a fixed 2 s) let the pool's pre-ping reconnect afterwards without any retry (seen in CI)
+        met["retried"] = retrying.seen.wait(120)
+        time.sleep(max(0.0, 2.0 - (time.time() - t0)))
         postgres_server.start()
 
     url = postgres_server.url_with_password(PASSWORD)
+    log.addHandler(retrying)
     watcher, seen = _after_first_trial(postgres_server, "restart-ctc_pd", outage)
     try:
         res = run_tune(sc, "ctc_pd", 12, tmp_path / "pg", storage=url, **kw)
         done = time.time()
     finally:
+        log.removeHandler(retrying)
         watcher.join(60)
         postgres_server.ensure_running()
+    assert met.get("retried"), "the run should have met the outage"
     assert seen["end"] < done, "the outage should fall within the run"
     assert res["storage_retries"] >= 1
     assert (tmp_path / "pg" / "trials.csv").read_bytes() == lite["paths"]["trials"].read_bytes()
