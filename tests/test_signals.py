@@ -10,7 +10,6 @@ import signal
 import subprocess
 import sys
 import textwrap
-import time
 from pathlib import Path
 
 import pytest
@@ -67,8 +66,9 @@ COMMAND = CALLBACKS + textwrap.dedent("""
                 time.sleep(0.01)
             return listed(args)
         finally:
+            took = time.monotonic() - t0
             time.sleep(0.2)  # the cleanup is not interrupted again
-            print("cleaned up", flush=True)
+            print(f"cleaned up {took:.3f}", flush=True)
 
     cli._list = armed
     sys.exit(cli.main(["list", "robots"]))
@@ -78,21 +78,25 @@ WORKER = CALLBACKS + textwrap.dedent("""
     from slidingmode._workers import worker_signals
 
     worker_signals()
+    t0 = time.monotonic()
     try:
         land_in(WHERE)
         time.sleep(3.0)
         print("went on", flush=True)
     finally:
-        print("cleaned up", flush=True)
+        print(f"cleaned up {time.monotonic() - t0:.3f}", flush=True)
 """)
 
 
 def _child(script: str, sig: int, where: str):
+    """The child's exit code, its stderr, and the lines of its stdout with how long the signal
+    took to end the block it landed in (s), from the child's ``cleaned up <s>``."""
     code = f"SIG = {int(sig)}\nWHERE = {where!r}\n" + script
-    t0 = time.perf_counter()
-    p = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=60,
+    p = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120,
                        env={**os.environ, "PYTHONWARNINGS": "ignore"})
-    return p, time.perf_counter() - t0
+    lines = p.stdout.strip().splitlines()
+    took = float(lines[-1].split()[-1]) if lines and lines[-1].startswith("cleaned up ") else None
+    return p, [ln.rsplit(" ", 1)[0] if ln.startswith("cleaned up ") else ln for ln in lines], took
 
 
 @pytest.mark.parametrize("where", ["gc", "weakref", "del"])
@@ -100,17 +104,17 @@ def _child(script: str, sig: int, where: str):
                                              (signal.SIGTERM, 143, "slidingmode: terminated")],
                          ids=["sigint", "sigterm"])
 def test_an_interrupt_lost_in_a_callback_still_ends_the_command(sig, code, line, where):
-    p, took = _child(COMMAND, sig, where)
+    p, out, took = _child(COMMAND, sig, where)
     assert p.returncode == code, p.stderr
     assert p.stderr.strip().splitlines() == [line], p.stderr
-    assert p.stdout.strip().splitlines() == ["cleaned up"], p.stdout  # not the robots: the command ended
-    assert took < 2.9, f"took {took:.2f} s"
+    assert out == ["cleaned up"], p.stdout  # not the robots: the command ended
+    assert took < 1.0, f"took {took:.2f} s"
 
 
 @pytest.mark.parametrize("where", ["gc", "weakref", "del"])
 def test_a_sigterm_lost_in_a_callback_still_ends_a_worker(where):
-    p, took = _child(WORKER, signal.SIGTERM, where)
+    p, out, took = _child(WORKER, signal.SIGTERM, where)
     assert p.returncode == 143, p.stderr
     assert p.stderr == "", p.stderr
-    assert p.stdout.strip().splitlines() == ["cleaned up"], p.stdout
-    assert took < 2.9, f"took {took:.2f} s"
+    assert out == ["cleaned up"], p.stdout
+    assert took < 1.0, f"took {took:.2f} s"
