@@ -129,3 +129,21 @@ def test_pdf_font_subsets_are_kept_privately_and_never_taken_from_a_folder_other
     os.chmod(fonts, 0o777)  # a font subset planted there would be embedded in the user's PDFs
     with pytest.raises(OutputError, match=r"other users can write to it \(mode 777\)"):
         plotting.font_cache_dir()
+
+
+def test_processes_that_need_one_loop_at_once_compile_it_once(tmp_path):
+    """Two processes start the same cold loop at the same moment (a pool's spawned workers, two
+    commands): one compiles it, the other waits for it and loads the machine code from the cache
+    (without the per-loop lock both compiled it, each on its own core)."""
+    user = tmp_path / "user"
+    user.mkdir()
+    (user / "mylaw.py").write_text(USER_LAW)
+    env = {**os.environ, "PYTHONPATH": str(SRC), "SLIDINGMODE_CACHE_DIR": str(tmp_path / "cache")}
+    procs = [subprocess.Popen([sys.executable, "-c", PROBE, str(user), "user"], env=env, stdout=subprocess.PIPE,
+                              stderr=subprocess.PIPE, text=True) for _ in range(2)]
+    outs = [p.communicate(timeout=600) for p in procs]
+    assert all(p.returncode == 0 for p in procs), [err for _, err in outs]
+    runs = [json.loads(out.strip().splitlines()[-1]) for out, _ in outs]
+    assert sorted(r["compiled"] for r in runs) == [False, True], runs
+    assert [r["cache_hit"] for r in runs if not r["compiled"]] == [True]
+    assert runs[0]["q"] == runs[1]["q"]

@@ -23,6 +23,7 @@ The cache folder (``$SLIDINGMODE_CACHE_DIR``, else ``$XDG_CACHE_HOME/slidingmode
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import importlib.util
 import inspect
@@ -560,3 +561,26 @@ def load_module(key: str, src: str):
         spec.loader.exec_module(module)
         _LOADED[key] = module
         return module
+
+
+@contextlib.contextmanager
+def compile_lock(module):
+    """Held while this process compiles (or loads) the loop of ``module``: another process that
+    needs the same loop at the same moment (a pool's spawned workers, Dask workers, a second
+    command) waits here and then loads the machine code this one wrote to the cache, instead of
+    compiling the same loop again on another core. A lock per loop (loops of other structures
+    compile side by side); released when the holder ends, also if it is killed. Where no lock
+    can be taken (no ``fcntl``, a read-only cache folder) each process compiles on its own."""
+    try:
+        import fcntl
+
+        fd = os.open(Path(module.__file__).with_suffix(".lock"), os.O_RDWR | os.O_CREAT, 0o600)
+    except (ImportError, OSError):
+        yield
+        return
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)  # a signal's handler (Ctrl-C) still interrupts the wait
+        yield
+    finally:
+        os.close(fd)  # releases the lock
+

@@ -13,7 +13,7 @@ from slidingmode._validate import integer, joint_vector, nonnegative, positive
 from slidingmode.errors import ParameterError, SimulationDivergedError
 from slidingmode.observers import NoObserver, Observer
 from slidingmode.plants.true_plant import TruePlant
-from slidingmode.simulation.compose import Loop, compiled_loop
+from slidingmode.simulation.compose import Loop, compile_lock, compiled_loop
 
 METHODS = {"rk4": 0, "euler": 1}
 SIGNALS = ("position", "velocity", "observer state", "controller state", "torque")  # the loop's divergence kinds
@@ -289,9 +289,10 @@ def simulate(
     hits = sum(run.stats.cache_hits.values())
     if not run.signatures:  # compile or load here, where Ctrl-C can interrupt it, not in the loop's thread
         x0 = I.x.copy()
-        t_compile = time.perf_counter()
-        run(*args[:2], 0, *args[3:])
-        t_compile = time.perf_counter() - t_compile
+        with compile_lock(module):  # another process compiling this loop now: wait, then load its machine code
+            t_compile = time.perf_counter()
+            run(*args[:2], 0, *args[3:])
+            t_compile = time.perf_counter() - t_compile
         I.x[:] = x0
     compiled_now = sum(run.stats.cache_misses.values()) > misses
     if compiled_now:
