@@ -64,3 +64,14 @@ def test_knobs_need_sampled_control():
         SimOptions(q_noise=1e-3)
     with pytest.raises(ValueError, match=r"torque_limit\[1\] must be > 0, got -1"):
         SimOptions(torque_limit=(10.0, -1.0))
+
+
+@pytest.mark.parametrize("seed", [-1, 2**32, 2**53 + 1, 2**64, 1.0, True])
+def test_a_seed_the_generator_cannot_take_is_refused_not_aliased(seed):
+    """The loop seeds NumPy's generator with 32 bits: 2**32 gave the noise of seed 0, and 2**53 + 1
+    (through a float) that of 2**53, without a word."""
+    from slidingmode.errors import ParameterError
+
+    with pytest.raises(ParameterError, match=r"seed must be an integer in \[0, 4294967295\]"):
+        SimOptions(control_period=1e-3, q_noise=1e-4, seed=seed)
+    assert SimOptions(seed=2**32 - 1).seed == 2**32 - 1

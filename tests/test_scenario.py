@@ -67,3 +67,23 @@ def test_a_users_class_with_a_builtins_id_does_not_replace_the_builtin():
     assert registry("law")["nftsmc"] is NFTSMC
     assert type(load_scenario("sun2022").controller("rnftsmc").controller) is NFTSMC
     assert kind_name(Mine) == f"{__name__}:{Mine.__qualname__}"
+
+
+@pytest.mark.parametrize("key,value,message", [
+    ("q_noise", -1.0, "simulation.q_noise must be >= 0, got -1.0"),
+    ("seed", 2**32, "simulation.seed must be an integer in [0, 4294967295], got 4294967296"),
+    ("max_abs", 0.0, "simulation.max_abs must be > 0, got 0.0"),
+    ("torque_limit", [1.0, -2.0], "simulation.torque_limit[1] must be > 0, got -2.0"),
+])
+def test_simulation_options_name_their_dotted_path(key, value, message):
+    """The shared checks carry their field, so every message gives the dotted path (it was
+    ``simulation: q_noise must ...``), with the constraint and the value in the error's fields."""
+    from tests.conftest import short_sun2022_dict
+
+    d = short_sun2022_dict(0.1, ("rnftsmc",))
+    d["simulation"][key] = value
+    with pytest.raises(ScenarioError) as info:
+        scenario_from_dict(d)
+    assert str(info.value) == message
+    assert info.value.field == message.split(" must")[0]
+    assert info.value.value == (value[1] if isinstance(value, list) else value)

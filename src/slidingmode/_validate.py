@@ -21,64 +21,68 @@ def joint_vector(name: str, value, n: int | None = None) -> tuple[float, ...]:
     """
     if np.isscalar(value):
         if n is None:
-            raise ParameterError(f"{name} must be a list with one value per joint, got {value!r}")
+            raise ParameterError(f"{name} must be a list with one value per joint, got {value!r}", name,
+                                 "one value per joint", value)
         values = [value] * n
     elif isinstance(value, Sequence | np.ndarray):
         values = list(np.asarray(value, dtype=object).ravel())
         if n is not None and len(values) != n:
-            raise ParameterError(f"{name} must have {n} entries (one per joint), got {len(values)}: {value!r}")
+            raise ParameterError(f"{name} must have {n} entries (one per joint), got {len(values)}: {value!r}", name,
+                                 f"{n} entries", value)
         if len(values) == 0:
-            raise ParameterError(f"{name} must not be empty")
+            raise ParameterError(f"{name} must not be empty", name, "not empty", value)
     else:
-        raise ParameterError(f"{name} must be a number or a list of numbers, got {value!r}")
+        raise ParameterError(f"{name} must be a number or a list of numbers, got {value!r}", name, "numbers", value)
     out = []
     for i, v in enumerate(values):
         if isinstance(v, bool) or not isinstance(v, int | float | np.integer | np.floating):
-            raise ParameterError(f"{name}[{i}] must be a number, got {v!r}")
+            raise ParameterError(f"{name}[{i}] must be a number, got {v!r}", f"{name}[{i}]", "a number", v)
         f = float(v)
         if not math.isfinite(f):
-            raise ParameterError(f"{name}[{i}] must be finite, got {f!r}")
+            raise ParameterError(f"{name}[{i}] must be finite, got {f!r}", f"{name}[{i}]", "finite", f)
         out.append(f)
     return tuple(out)
 
 
 def scalar(name: str, value) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
-        raise ParameterError(f"{name} must be a number, got {value!r}")
+        raise ParameterError(f"{name} must be a number, got {value!r}", name, "a number", value)
     f = float(value)
     if not math.isfinite(f):
-        raise ParameterError(f"{name} must be finite, got {f!r}")
+        raise ParameterError(f"{name} must be finite, got {f!r}", name, "finite", f)
     return f
 
 
 def positive(name: str, value: float) -> float:
     value = scalar(name, value)
     if not value > 0:
-        raise ParameterError(f"{name} must be > 0, got {value!r}")
+        raise ParameterError(f"{name} must be > 0, got {value!r}", name, "> 0", value)
     return value
 
 
 def nonnegative(name: str, value: float) -> float:
     value = scalar(name, value)
     if not value >= 0:
-        raise ParameterError(f"{name} must be >= 0, got {value!r}")
+        raise ParameterError(f"{name} must be >= 0, got {value!r}", name, ">= 0", value)
     return value
 
 
-def integer(name: str, value, minimum: int = 0) -> int:
-    """An int (not a bool) >= ``minimum``."""
-    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < minimum:
-        raise ParameterError(f"{name} must be an integer >= {minimum}, got {value!r}")
+def integer(name: str, value, minimum: int = 0, maximum: int | None = None) -> int:
+    """An int (not a bool) >= ``minimum`` (and <= ``maximum``)."""
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < minimum or (
+            maximum is not None and value > maximum):
+        bound = f">= {minimum}" if maximum is None else f"in [{minimum}, {maximum}]"
+        raise ParameterError(f"{name} must be an integer {bound}, got {value!r}", name, f"an integer {bound}", value)
     return int(value)
 
 
 def all_positive(name: str, values: Sequence[float]) -> None:
     for i, v in enumerate(values):
         if not v > 0:
-            raise ParameterError(f"{name}[{i}] must be > 0, got {v!r}")
+            raise ParameterError(f"{name}[{i}] must be > 0, got {v!r}", f"{name}[{i}]", "> 0", v)
 
 
 def all_in_open(name: str, values: Sequence[float], lo: float, hi: float, what: str) -> None:
     for i, v in enumerate(values):
         if not lo < v < hi:
-            raise ParameterError(f"{name}[{i}] must satisfy {what}, got {v!r}")
+            raise ParameterError(f"{name}[{i}] must satisfy {what}, got {v!r}", f"{name}[{i}]", what, v)

@@ -39,7 +39,7 @@ class SimOptions:
     - the following need sampled control (``control_period``): ``delay`` (the torque computed at
       an instant is applied from the next one: a one-sample computation delay; zero torque
       before the first), ``q_noise`` (sd of Gaussian noise on the measured q, rad, seeded by
-      ``seed``), ``q_quantum`` (encoder resolution, rad: the measured q is the angle rounded to
+      ``seed``, an integer in [0, 2**32 - 1]), ``q_quantum`` (encoder resolution, rad: the measured q is the angle rounded to
       it, plus the noise), ``velocity_filter`` (a time constant, s: the controller's velocity is
       the difference of successive measured angles through a first-order low-pass filter, from
       0 at the first instant, instead of the true velocity). The observer sees the same
@@ -79,7 +79,9 @@ class SimOptions:
                 object.__setattr__(self, name, tuple(float(v) for v in getattr(self, name)))
         if not isinstance(self.delay, bool):
             raise ParameterError(f"delay must be true or false, got {self.delay!r}", "delay", "a boolean", self.delay)
-        integer("seed", self.seed)
+        # the compiled loop seeds NumPy's generator with a 32-bit integer: a larger seed would
+        # give the noise of another seed without a word (2**32 that of 0)
+        integer("seed", self.seed, 0, 2**32 - 1)
         if self.velocity_filter is not None:
             object.__setattr__(self, "velocity_filter", nonnegative("velocity_filter", self.velocity_filter))
         for name in ("q_noise", "q_quantum"):
