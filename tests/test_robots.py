@@ -226,3 +226,18 @@ def test_the_mujoco_comparison_runs_our_loop_with_sampled_control(sun2022):
     assert set(out) == {"analytic_sampled", "mujoco"}
     assert out["analytic_sampled"].stats["control_period"] == 1e-3
     np.testing.assert_allclose(metrics.iae(out["mujoco"]), metrics.iae(out["analytic_sampled"]), rtol=1e-2)
+
+    # the report's table: "after the load step" is after the scenario's load step (10 s, past
+    # this 0.3 s run: NaN, as in metrics.csv), not the whole run's max, and never an error
+    from types import SimpleNamespace
+
+    from slidingmode.report import engine_section
+
+    short = replace(sun2022, horizon=0.3)
+    assert short.after == 10.0
+    rows = [ln for ln in engine_section(SimpleNamespace(engines=out, results={}, scenario=short)) if ln.startswith("| our")]
+    assert rows and all(ln.split("|")[4].strip() == "nan / nan" for ln in rows), rows
+    early = replace(short, metrics=replace(short.metrics, after=0.1))
+    rows = [ln for ln in engine_section(SimpleNamespace(engines=out, results={}, scenario=early)) if ln.startswith("| our")]
+    want = metrics.max_abs_error(out["analytic_sampled"], 0.1)
+    assert rows[0].split("|")[4].strip() == " / ".join(f"{v:.4g}" for v in want)

@@ -42,6 +42,14 @@ def max_abs_error(r, after: float | None = None) -> np.ndarray:
     return np.abs(r.e[mask]).max(axis=0)
 
 
+def max_abs_error_after(r, after: float | None) -> np.ndarray:
+    """``max |e_i|`` over ``t >= after`` (the load step); NaN per joint without ``after`` or
+    when the run ends before it (there is no "after")."""
+    if after is None or after > r.t[-1]:
+        return np.full(r.n_joints, np.nan)
+    return max_abs_error(r, after)
+
+
 def _settle_time(t: np.ndarray, inside: np.ndarray) -> float:
     """First time after which ``inside`` holds to the end (NaN if it never settles)."""
     if not inside[-1]:
@@ -104,8 +112,7 @@ def all_metrics(r, after: float | None = None, convergence_tol: float = 1e-3, re
         "ise": ise(r),
         "rms_error": rms_error(r),
         "max_abs_error": max_abs_error(r),
-        "max_abs_error_after": (max_abs_error(r, after) if after is not None and after <= r.t[-1]
-                                else np.full(r.n_joints, np.nan)),
+        "max_abs_error_after": max_abs_error_after(r, after),
         "convergence_time": convergence_time(r, convergence_tol),
         "max_abs_torque": max_abs_torque(r),
         "chattering_index": chattering_index(r),

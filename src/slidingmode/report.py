@@ -348,7 +348,7 @@ def engine_section(run) -> list[str]:
            "the control is sampled because MuJoCo cannot call the controller at its inner stages.", "",
            "| run | IAE | ITAE | max abs(e) after the load step | wall s |", "|---|---|---|---|---|"]
     for name, r in rows:
-        out.append(f"| {name} | {_v(mt.iae(r))} | {_v(mt.itae(r))} | {_v(mt.max_abs_error(r, run.scenario.metrics.after))} "
+        out.append(f"| {name} | {_v(mt.iae(r))} | {_v(mt.itae(r))} | {_v(mt.max_abs_error_after(r, run.scenario.after))} "
                    f"| {r.stats['wall_seconds']:.2f} |")
 
     def diff(a, m):
