@@ -41,6 +41,43 @@ def test_mask_url():
     assert "pw" not in mask_url("weird//user:pw@host") and "pw" not in mask_url("user:pw@host/db")
     assert scrub("failed for postgresql://u:p%40ss@h/db (p@ss)", "postgresql://u:p%40ss@h/db") == \
         "failed for postgresql://u:***@h/db (***)"
+    # libpq's password in the query, and an unescaped "@" in the password (masked whole, also
+    # the piece SQLAlchemy's parser shows apart: it splits at the first "@")
+    assert mask_url("postgresql://user@h:1/db?sslmode=x&password=S3CRETPW&a=1") == \
+        "postgresql://user@h:1/db?sslmode=x&password=***&a=1"
+    assert mask_url("postgresql://user:S3CR@ETPW@h:1/db") == "postgresql://user:***@h:1/db"
+    assert scrub("user:***@ETPW@h:1 and S3CR@ETPW", "postgresql://user:S3CR@ETPW@h:1/db") == "user:***@***@h:1 and ***"
+    assert mask_url("sqlite:///a@b/study.db") == "sqlite:///a@b/study.db"
+
+
+def test_a_missing_database_driver_is_one_line_that_says_what_to_install(tmp_path):
+    optuna = pytest.importorskip("optuna")
+    from slidingmode.errors import StorageError
+    from slidingmode.studies.storage import open_storage
+
+    pytest.importorskip("sqlalchemy")
+    try:
+        import MySQLdb  # noqa: F401
+        pytest.skip("MySQLdb is installed")
+    except ImportError:
+        pass
+    with pytest.raises(StorageError) as info:
+        open_storage(optuna, f"mysql://user:{PASSWORD}@127.0.0.1:1/db")
+    msg = str(info.value)
+    assert "\n" not in msg and PASSWORD not in msg
+    assert "No module named 'MySQLdb'" in msg and "pip install MySQLdb" in msg and "slidingmode[postgres]" in msg
+
+
+def test_plain_postgresql_urls_connect_with_the_postgres_extra(postgres_server, tmp_path):
+    """SQLAlchemy's driver for postgresql:// is psycopg (3): the extra ships it, so the URL a
+    user writes first works (only postgresql+psycopg2:// did)."""
+    optuna = pytest.importorskip("optuna")
+    from slidingmode.studies.storage import open_storage
+
+    url = postgres_server.url_with_password(PASSWORD).replace("postgresql+psycopg2://", "postgresql://")
+    assert url.startswith("postgresql://")
+    storage = open_storage(optuna, url)
+    assert isinstance(storage.get_all_studies(), list)
 
 
 def _no_password(*texts):

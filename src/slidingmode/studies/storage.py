@@ -35,33 +35,49 @@ CONNECT_TIMEOUT = 10  # s: libpq's connect_timeout unless the URL sets one
 
 log = logging.getLogger("slidingmode.studies.storage")
 
-# [scheme:[//]]user:password@host... in what SQLAlchemy cannot parse
-_PASSWORD = re.compile(r"(?P<head>(?:^|//|:)[^:/@]*:)(?P<pw>[^@/]*)(?P<tail>@)")
+#: query parameters that carry a password (libpq reads ``?password=``; some drivers ``passwd``)
+_SECRET_KEYS = ("password", "passwd", "pwd")
+_QUERY_SECRET = re.compile(r"(?P<head>[?&](?:" + "|".join(_SECRET_KEYS) + r")=)(?P<pw>[^&#]*)", re.IGNORECASE)
+
+
+def _userinfo(text: str) -> tuple[int, int] | None:
+    """Where the password of ``[scheme://]user:password@host...`` is in ``text`` (start, end),
+    or ``None``. The password ends at the *last* ``@`` before the path or the query, so an
+    unescaped ``@`` in it is masked with the rest (SQLAlchemy's parser splits at the first)."""
+    begin = text.find("//") + 2 if "//" in text else 0
+    stop = len(text)
+    for sep in ("?", "#"):
+        if sep in text[begin:]:
+            stop = min(stop, text.index(sep, begin))
+    at = text.rfind("@", begin, stop)
+    if at < 0:
+        return None
+    colon = text.find(":", begin, at)
+    if colon < 0:
+        return None
+    return colon + 1, at
 
 
 def mask_url(url) -> str | None:
-    """``url`` with its password replaced by ``***`` (``None`` stays ``None``)."""
+    """``url`` with its password replaced by ``***`` (``None`` stays ``None``): the password
+    of the user part and any ``password=`` (``passwd``, ``pwd``) query parameter."""
     if url is None:
         return None
     text = str(url)
-    try:
-        from sqlalchemy.engine import make_url
-
-        parsed = make_url(text)
-    except Exception:  # not a URL SQLAlchemy reads (or no SQLAlchemy): mask what looks like a password
-        return _PASSWORD.sub(lambda m: m["head"] + ("***" if m["pw"] else "") + m["tail"], text, count=1)
-    return parsed.render_as_string(hide_password=True)
+    span = _userinfo(text)
+    if span is not None and span[1] > span[0]:
+        text = text[:span[0]] + "***" + text[span[1]:]
+    return _QUERY_SECRET.sub(lambda m: m["head"] + ("***" if m["pw"] else ""), text)
 
 
-def _password(url) -> str | None:
-    try:
-        from sqlalchemy.engine import make_url
-
-        pw = make_url(str(url)).password
-    except Exception:
-        m = _PASSWORD.search(str(url))
-        pw = unquote(m["pw"]) if m else None
-    return str(pw) if pw else None
+def _passwords(url) -> list[str]:
+    """The passwords in ``url`` as typed (user part, query parameters)."""
+    text = str(url)
+    found = [m["pw"] for m in _QUERY_SECRET.finditer(text) if m["pw"]]
+    span = _userinfo(text)
+    if span is not None and span[1] > span[0]:
+        found.append(text[span[0]:span[1]])
+    return found
 
 
 def scrub(text: str, url) -> str:
@@ -70,11 +86,13 @@ def scrub(text: str, url) -> str:
     text = str(text)
     if url is None:
         return text
-    masked = mask_url(url)
-    text = text.replace(str(url), masked)
-    pw = _password(url)
-    if pw:
-        for form in {pw, quote(pw, safe=""), quote(pw)}:
+    text = text.replace(str(url), mask_url(url))
+    secrets = _passwords(url)
+    # pieces of a password with an unescaped "@", which a parser that splits at the first "@"
+    # shows apart (SQLAlchemy: user:***@rest-of-password@host)
+    secrets += [piece for pw in secrets for piece in unquote(pw).split("@") if len(piece) >= 4 and "@" in unquote(pw)]
+    for pw in sorted(secrets, key=len, reverse=True):
+        for form in sorted({pw, unquote(pw), quote(unquote(pw), safe=""), quote(unquote(pw))}, key=len, reverse=True):
             text = text.replace(form, "***")
     return text
 
@@ -248,4 +266,10 @@ def open_storage(optuna, url: str, **kwargs):
     except Exception as exc:  # an unreachable server, a missing driver or database, a refused login
         if "IntegrityError" in type(exc).__name__ or "already exists" in str(exc):
             raise  # processes starting together on a fresh database race to create its tables
-        raise StorageError(f"storage {masked}: cannot connect: {driver_message(exc, url)}", url=masked) from None
+        why = driver_message(exc, url)
+        missing = next((e.name for e in _chain(exc) if isinstance(e, ModuleNotFoundError) and e.name), None)
+        if missing:  # the URL names a driver that is not installed
+            why += (" (the URL's database driver is not installed: pip install 'slidingmode[postgres]' "
+                    "installs PostgreSQL's, for postgresql:// and postgresql+psycopg2:// URLs; for another "
+                    f"database, its driver: pip install {missing})")
+        raise StorageError(f"storage {masked}: cannot connect: {why}", url=masked) from None
