@@ -268,6 +268,12 @@ class Component:
 
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)
+        if not isinstance(cls.params, tuple | list) or not all(isinstance(p, Param) for p in cls.params):
+            raise TypeError(f"{cls.__name__}.params must be a tuple of slidingmode.Param, got {cls.params!r}")
+        for attr in ("state_per_joint", "state_fixed", "diag_per_joint", "diag_fixed"):
+            v = getattr(cls, attr, 0)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+                raise TypeError(f"{cls.__name__}.{attr} must be an integer >= 0, got {v!r}")
         names = [p.name for p in cls.params]
         if len(set(names)) != len(names):
             raise TypeError(f"{cls.__name__}: parameter names must be unique, got {names}")
@@ -355,6 +361,14 @@ class Component:
             if prefix and not str(exc).startswith(prefix):
                 raise ParameterError(f"{prefix.rstrip('.')}: {exc}", exc.field, exc.constraint, exc.value) from None
             raise
+        except Exception as exc:
+            if _builtin(type(self)):
+                raise
+            # a user's check that fails another way: still the user's input, in one line
+            cls = type(self)
+            where = f"{prefix.rstrip('.')}: " if prefix else ""
+            raise ParameterError(f"{where}{cls.__module__}:{cls.__qualname__}.check() raised {type(exc).__name__}: "
+                                 f"{exc}", prefix.rstrip(".") or None, "check() passes", None) from exc
 
     @property
     def n_joints(self) -> int | None:
@@ -628,6 +642,10 @@ def kind_name(cls: type) -> str:
 _USER_FOLDERS: list[str] = []
 
 
+def _builtin(cls: type) -> bool:
+    return cls.__module__ == "slidingmode" or cls.__module__.startswith("slidingmode.")
+
+
 def _remember_folder(mod, added: list[str]) -> None:
     file = getattr(mod, "__file__", None)
     if not file:
@@ -667,6 +685,10 @@ def resolve_kind(family: str, name: str, path: str, base: type | None = None, er
                     "folder or sys.path", path, "an importable module", name) from None
     except Exception as exc:  # an error inside the user's module
         raise error(f"{path}: importing {module!r} failed: {type(exc).__name__}: {exc}", path, "importable",
+                    name) from None
+    except SystemExit as exc:  # the module calls sys.exit() when imported (a script, not a module)
+        raise error(f"{path}: importing {module!r} called sys.exit({exc.code!r}); a module of components must "
+                    "not run a script when imported (guard it with if __name__ == '__main__':)", path, "importable",
                     name) from None
     finally:
         for d in added:

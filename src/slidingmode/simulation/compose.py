@@ -28,6 +28,7 @@ import hashlib
 import importlib.util
 import inspect
 import os
+import re
 import sys
 import tempfile
 import threading
@@ -42,6 +43,7 @@ from numba.core.dispatcher import Dispatcher
 
 from slidingmode.errors import OutputError, ParameterError
 from slidingmode.io import cache_root, private_folder
+from slidingmode.kernels import KERNELS
 from slidingmode.params import Component
 
 _LOCK = threading.Lock()
@@ -219,22 +221,47 @@ class _Writer:
         self.imports: dict[tuple[str, str], str] = {}
         self.funcs: list[str] = []
 
-    def alias(self, fn) -> str:
+    def alias(self, fn, owner=None) -> str:
+        """The name under which the loop imports kernel ``fn`` (of component ``owner``, named in
+        the messages)."""
+        who = f"{_label(owner)}: its kernel" if owner is not None else "a kernel"
         if fn is None:
-            raise ParameterError("a component has no kernel (set its kernel attribute)")
+            raise ParameterError(f"{who} is not set (set the class's kernel attribute to a function decorated "
+                                 "with @slidingmode.kernel)", "kernel", "a kernel", None)
         fn = getattr(fn, "__func__", fn)  # a kernel stored on a class and read through an instance
         if not inspect.isfunction(fn) and not isinstance(fn, Dispatcher):
-            raise ParameterError(f"a kernel must be a function decorated with slidingmode.kernels.kernel, got "
-                                 f"{type(fn).__name__}")
+            raise ParameterError(f"{who} must be a function decorated with @slidingmode.kernel, got "
+                                 f"{type(fn).__name__}", "kernel", "a kernel", type(fn).__name__)
         key = kernel_name(fn)
         if key[1] != key[1].split(".")[-1] or "<" in key[1]:
-            raise ParameterError(f"kernel {key[0]}.{key[1]} must be a module-level function (the loop imports it)")
+            raise ParameterError(f"{who} {key[0]}.{key[1]} must be a module-level function (the loop imports it)",
+                                 "kernel", "a module-level function", key[1])
+        if inspect.isfunction(fn) and fn not in KERNELS:  # numba would only say "Untyped global name"
+            raise ParameterError(f"{who} {key[1]} is a plain function: decorate it with @slidingmode.kernel "
+                                 "(from slidingmode import kernel)", "kernel", "decorated with @kernel", key[1])
         if key not in self.imports:
             base = key[1]
             name = base if base not in self.imports.values() else f"{base}_{len(self.imports)}"
             self.imports[key] = name
         return self.imports[key]
 
+    def call(self, fn, owner, args: list[str], indent: int = 4) -> str:
+        """The loop's call of ``owner``'s kernel ``fn`` with ``args`` (what the contract passes:
+        a kernel that takes another number of arguments is refused here, before compiling)."""
+        name = self.alias(fn, owner)
+        py = getattr(getattr(fn, "__func__", fn), "py_func", getattr(fn, "__func__", fn))
+        try:
+            params = list(inspect.signature(py).parameters.values())
+        except (TypeError, ValueError):
+            params = None
+        if params is not None and not any(p.kind is p.VAR_POSITIONAL for p in params):
+            required = [p for p in params if p.default is p.empty and p.kind is not p.VAR_KEYWORD]
+            if not len(required) <= len(args) <= len(params):
+                raise ParameterError(
+                    f"{_label(owner)}: its kernel {py.__name__}({', '.join(p.name for p in params)}) takes "
+                    f"{len(params)} argument{'s' if len(params) != 1 else ''}; the loop calls it with {len(args)}: "
+                    f"({', '.join(_contract_names(args))})", "kernel", f"{len(args)} arguments", len(params))
+        return _call(name, args, indent)
 
     def alias_class(self, cls: type) -> str:
         """The name under which the loop imports the module-level class ``cls``."""
@@ -243,6 +270,22 @@ class _Writer:
             name = cls.__qualname__
             self.imports[key] = name if name not in self.imports.values() else f"{name}_{len(self.imports)}"
         return self.imports[key]
+
+
+def _label(component) -> str:
+    """``module:Class`` of a component (what a scenario file writes for a user's class)."""
+    cls = component if isinstance(component, type) else type(component)
+    return f"{cls.__module__}:{cls.__qualname__}"
+
+
+def _contract_names(args: list[str]) -> list[str]:
+    """The names of the contract's arguments, from the expressions the loop passes."""
+    names = []
+    for a in args:
+        head = a.split("(")[0].split("[")[0].split(".")[-1]
+        names.append({"State": "state", "LawOutput": "out", "SurfaceOutput": "out", "ReachingOutput": "out",
+                      "Sliding": "sliding", "segment": "z" if "z" in a else "state", "g": "g"}.get(head, head))
+    return names
 
 
 def _segment(var: str, offset: int, size: int) -> str:
@@ -268,9 +311,9 @@ def _law_function(w: _Writer, k: int, law) -> str:
     if len(parts) == 1:
         ns, nd = law.n_state(n), law.n_diag(n)
         return (head + f'    """{label}."""\n'
-                + _call(w.alias(law.kernels()["kernel"]),
-                        ["t", "x", "g[0]", f"State({_segment('xc', 0, ns)}, {_segment('dxc', 0, ns)})",
-                         f"LawOutput(out.u, out.s, {_segment('out.diag', 0, nd)})"]) + "\n")
+                + w.call(law.kernels()["kernel"], law,
+                         ["t", "x", "g[0]", f"State({_segment('xc', 0, ns)}, {_segment('dxc', 0, ns)})",
+                          f"LawOutput(out.u, out.s, {_segment('out.diag', 0, nd)})"]) + "\n")
     lines = [head + f'    """{label}; u = (qdd_d - R) - phi."""']
     xo, do = 0, 0
     # G_s only for a reaching law that reads it: otherwise the surface gets an empty array and
@@ -278,19 +321,19 @@ def _law_function(w: _Writer, k: int, law) -> str:
     reads_gs = any(getattr(c, "reads_gs", False) for role, c in parts if role == "reaching")
     gs = "b.gs" if reads_gs else _segment("b.gs", 0, 0)
     for j, (role, c) in enumerate(parts):
-        kern = w.alias(c.kernels()["kernel"])
+        kern = c.kernels()["kernel"]
         if role == "switching":
-            lines.append(_call(kern, ["out.s", f"g[{j}]", "b.sw"]))
+            lines.append(w.call(kern, c, ["out.s", f"g[{j}]", "b.sw"]))
             continue
         ns, nd = c.n_state(n), c.n_diag(n)
         st = f"State({_segment('xc', xo, ns)}, {_segment('dxc', xo, ns)})"
         dg = _segment("out.diag", do, nd)
         xo, do = xo + ns, do + nd
         if role == "surface":
-            lines.append(_call(kern, ["t", "x", f"g[{j}]", st, f"SurfaceOutput(out.s, {gs}, b.phi, {dg})"]))
+            lines.append(w.call(kern, c, ["t", "x", f"g[{j}]", st, f"SurfaceOutput(out.s, {gs}, b.phi, {dg})"]))
         else:
-            lines.append(_call(kern, ["t", "x", f"g[{j}]", f"Sliding(out.s, {gs}, b.sw)", st,
-                                      f"ReachingOutput(b.r, {dg})"]))
+            lines.append(w.call(kern, c, ["t", "x", f"g[{j}]", f"Sliding(out.s, {gs}, b.sw)", st,
+                                          f"ReachingOutput(b.r, {dg})"]))
     lines += ["    for i in range(N):", "        out.u[i] = (x.qddr[i] - b.r[i]) - b.phi[i]"]
     return "\n".join(lines) + "\n"
 
@@ -357,9 +400,9 @@ def slots_source(loop: Loop) -> str:
             der_calls.append("")
             continue
         m = o.n_state(n)
-        out_calls.append(_call(w.alias(kern["output"]), ["t", "q", "qd", f"g[{k}]", _segment("z", 0, m), "est"], 8))
-        der_calls.append(_call(w.alias(kern["deriv"]), ["t", "x", f"g[{k}]", _segment("z", 0, m),
-                                                         _segment("dz", 0, m)], 8))
+        out_calls.append(w.call(kern.get("output"), o, ["t", "q", "qd", f"g[{k}]", _segment("z", 0, m), "est"], 8))
+        der_calls.append(w.call(kern.get("deriv"), o, ["t", "x", f"g[{k}]", _segment("z", 0, m),
+                                                       _segment("dz", 0, m)], 8))
     funcs.append(_dispatch("observer_output", "t, q, qd, g, z, est", out_calls, "obs"))
     funcs.append(_dispatch("observer_deriv", "t, x, g, z, dz", der_calls, "obs"))
     law_torque = tuple(s.component.output == "torque" for s in loop.laws)
@@ -583,4 +626,43 @@ def compile_lock(module):
         yield
     finally:
         os.close(fd)  # releases the lock
+
+
+_ANSI = re.compile(r"\x1b\[[0-9;]*m")
+_WHERE = re.compile(r'File "(?P<file>[^"]+)", line (?P<line>\d+)')
+
+
+def compile_error(exc: Exception, loop: Loop) -> Exception:
+    """What to raise when numba cannot compile ``loop``: if a user's component is in it (a class
+    from outside the package), one :class:`ParameterError` line naming it, numba's reason and
+    where in the user's file (a kernel that does not follow numba's rules is the user's input);
+    otherwise ``exc`` itself (a bug of the package: its traceback is wanted)."""
+    comps = [s.component for s in (*loop.laws, *loop.observers)]
+    comps += [c for s in loop.laws for _, c in getattr(s.component, "parts", lambda: [])()]
+    comps += [loop.nominal, loop.true, loop.friction]
+    users = {}
+    for c in comps:
+        mod = type(c).__module__
+        if mod != "slidingmode" and not mod.startswith("slidingmode."):
+            users.setdefault(_label(c), getattr(sys.modules.get(mod), "__file__", None))
+    if not users:
+        return exc
+    text = _ANSI.sub("", str(exc))
+    lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
+    # numba nests the failure of each callee in its caller's: the innermost is the reason
+    inner = [i for i, ln in enumerate(lines) if ln.endswith("raised a specific error:")]
+    rest = lines[inner[-1] + 1:] if inner else lines
+    reason = next((ln for ln in rest if not ln.startswith(("Failed in", "TypingError: Failed in", "During:", "File "))),
+                  lines[0] if lines else type(exc).__name__)
+    reason = re.sub(r"array\([^()]*\)", "array", reason)  # numba's types, shortened for one line
+    reason = re.sub(r"\(([^()]{40,})\)", "(...)", reason)
+    files = {str(Path(f).resolve()): label for label, f in users.items() if f}
+    where = ""
+    for m in _WHERE.finditer(text):
+        path = str(Path(m["file"]).resolve()) if Path(m["file"]).exists() else m["file"]
+        if path in files or Path(m["file"]).name in {Path(f).name for f in files}:
+            where = f" ({Path(m['file']).name}, line {m['line']})"
+    who = ", ".join(sorted(users))
+    return ParameterError(f"{who}: a kernel does not compile with numba: {reason}{where} (slidingmode --debug, or "
+                          "SLIDINGMODE_DEBUG=1, shows numba's whole message)", "kernel", "compiles with numba", who)
 

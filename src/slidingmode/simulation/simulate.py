@@ -8,12 +8,13 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba.core.errors import NumbaError
 
 from slidingmode._validate import integer, joint_vector, nonnegative, positive
 from slidingmode.errors import ParameterError, SimulationDivergedError
 from slidingmode.observers import NoObserver, Observer
 from slidingmode.plants.true_plant import TruePlant
-from slidingmode.simulation.compose import Loop, compile_lock, compiled_loop
+from slidingmode.simulation.compose import Loop, compile_error, compile_lock, compiled_loop
 
 METHODS = {"rk4": 0, "euler": 1}
 SIGNALS = ("position", "velocity", "observer state", "controller state", "torque")  # the loop's divergence kinds
@@ -293,7 +294,10 @@ def simulate(
         x0 = I.x.copy()
         with compile_lock(module):  # another process compiling this loop now: wait, then load its machine code
             t_compile = time.perf_counter()
-            run(*args[:2], 0, *args[3:])
+            try:
+                run(*args[:2], 0, *args[3:])
+            except NumbaError as exc:
+                raise compile_error(exc, loop) from exc
             t_compile = time.perf_counter() - t_compile
         I.x[:] = x0
     compiled_now = sum(run.stats.cache_misses.values()) > misses

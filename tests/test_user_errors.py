@@ -1,0 +1,137 @@
+"""A user's component that breaks the contract is the user's input: one line naming its
+``module:Class`` and what is wrong, exit 2 from the command line, before compiling where the
+declaration alone shows it (a plain function as kernel, another number of arguments, negative
+state sizes, params that are not Params, a module that exits), and numba's reason with the line
+of the user's file where only compiling shows it. Never numba's 100 lines or an internal error."""
+
+import subprocess
+import sys
+
+import pytest
+
+from slidingmode.errors import ParameterError
+from slidingmode.scenario import scenario_from_dict
+from tests.conftest import short_sun2022_dict
+
+HEAD = """
+import math
+import numpy as np
+from slidingmode import ControlLaw, Param, kernel
+
+
+@kernel
+def pd(t, x, g, state, out):
+    for i in range(x.q.shape[0]):
+        out.u[i] = x.qddr[i] - g.k[i] * (x.q[i] - x.qr[i]) - 2.0 * math.sqrt(g.k[i]) * (x.qd[i] - x.qdr[i])
+        out.s[i] = math.nan
+"""
+
+CASES = {
+    "plain": ("""
+def plain(t, x, g, state, out):
+    out.u[0] = 0.0
+
+
+class Law(ControlLaw):
+    kernel = plain
+    params = (Param("k", "gain", constraint="> 0", tune=False),)
+""", "its kernel plain is a plain function: decorate it with @slidingmode.kernel"),
+    "arity": ("""
+@kernel
+def short(t, x, g):
+    pass
+
+
+class Law(ControlLaw):
+    kernel = short
+    params = (Param("k", "gain", constraint="> 0", tune=False),)
+""", "its kernel short(t, x, g) takes 3 arguments; the loop calls it with 5: (t, x, g, state, out)"),
+    "nokernel": ("""
+class Law(ControlLaw):
+    params = (Param("k", "gain", constraint="> 0", tune=False),)
+""", "its kernel is not set"),
+    "negstate": ("""
+class Law(ControlLaw):
+    kernel = pd
+    state_per_joint = -1
+    params = (Param("k", "gain", constraint="> 0", tune=False),)
+""", "Law.state_per_joint must be an integer >= 0, got -1"),
+    "params": ("""
+class Law(ControlLaw):
+    kernel = pd
+    params = "k"
+""", "Law.params must be a tuple of slidingmode.Param, got 'k'"),
+    "check": ("""
+class Law(ControlLaw):
+    kernel = pd
+    params = (Param("k", "gain", constraint="> 0", tune=False),)
+
+    def check(self):
+        raise RuntimeError("boom")
+""", "Law.check() raised RuntimeError: boom"),
+    "exits": ("""
+import sys
+sys.exit(3)
+""", "called sys.exit(3)"),
+    "typing": ("""
+@kernel
+def typo(t, x, g, state, out):
+    for i in range(x.q.shape[0]):
+        out.u[i] = -g.k[i] * (x.q[i] - x.qr[i]) + x.nonexistent
+        out.s[i] = math.nan
+
+
+class Law(ControlLaw):
+    kernel = typo
+    params = (Param("k", "gain", constraint="> 0", tune=False),)
+""", "a kernel does not compile with numba: Unknown attribute 'nonexistent' of type Signals(...) (ulaw_typing.py, line 16)"),
+}
+
+
+def _scenario(tmp_path, case: str) -> dict:
+    (tmp_path / f"ulaw_{case}.py").write_text(HEAD + CASES[case][0])
+    d = short_sun2022_dict(0.002, ("rnftsmc",))
+    d["controllers"] = [{"id": "u", "law": f"ulaw_{case}:Law", "k": [1.0, 1.0]}]
+    d["figures"]["controllers"] = ["u"]
+    return d
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_a_broken_user_component_is_one_line_naming_it(case, tmp_path):
+    from slidingmode.experiment import run_scenario
+
+    d = _scenario(tmp_path, case)
+    with pytest.raises(ParameterError) as info:
+        sc = scenario_from_dict(d, folder=tmp_path)
+        run_scenario(sc, theory=False)
+    msg = str(info.value)
+    assert "\n" not in msg and CASES[case][1] in msg, msg
+    if case not in ("exits", "negstate", "params"):  # the class exists: the message names it
+        assert f"ulaw_{case}:Law" in msg, msg
+
+
+def test_the_command_line_says_it_in_one_line_with_exit_2(tmp_path):
+    from slidingmode.scenario import dump_toml
+
+    d = _scenario(tmp_path, "arity")
+    (tmp_path / "s.toml").write_text(dump_toml(scenario_from_dict(d, folder=tmp_path)))
+    res = subprocess.run([sys.executable, "-m", "slidingmode.cli", "run", str(tmp_path / "s.toml"), "--no-figures",
+                          "--out", str(tmp_path / "out")], capture_output=True, text=True, timeout=600, cwd=tmp_path)
+    assert res.returncode == 2, res.stderr
+    assert res.stderr.strip().count("\n") == 0, res.stderr
+    assert res.stderr.startswith("slidingmode: error: ulaw_arity:Law: its kernel short(t, x, g) takes 3 arguments")
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_builtin_that_fails_to_compile_is_still_a_bug_with_its_traceback():
+    """Only a user's component turns numba's error into a one-line input error."""
+    from numba.core.errors import TypingError
+
+    from slidingmode.scenario import load_scenario
+    from slidingmode.simulation.compose import Loop, compile_error
+
+    sc = load_scenario("sun2022")
+    spec = sc.controller("rnftsmc")
+    loop = Loop.of(sc.plant, sc.nominal, spec.controller, sc.reference, spec.observer)
+    exc = TypingError("Failed in nopython mode pipeline")
+    assert compile_error(exc, loop) is exc
