@@ -82,6 +82,13 @@ def test_pool_arguments_are_checked_and_an_unreachable_scheduler_is_a_clear_erro
     with pytest.raises(ParameterError, match="cannot reach a Dask scheduler at 'tcp://127.0.0.1:9'"):
         with TaskPool(scheduler="tcp://127.0.0.1:9", timeout=1):
             pass
+    # not an address at all: refused on construction, before any compile or connection (it was
+    # distributed's "ValueError: missing port number" as an internal error, after the compile)
+    for bad in ("notaurl", "foo://x:1", "tcp://host", "tcp://host:0", "tcp://host:70000", ""):
+        with pytest.raises(ParameterError, match=r"scheduler must be a Dask scheduler's address"):
+            TaskPool(scheduler=bad)
+    for good in ("tcp://127.0.0.1:8786", "10.0.0.5:8786", "tls://node-1.lab:8786", "tcp://[::1]:8786"):
+        assert TaskPool(scheduler=good).scheduler == good
 
 
 def test_single_plant_parameters_are_drawn_applied_and_round_trip(tmp_path):

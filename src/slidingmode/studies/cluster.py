@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import re
 import signal
 import sys
 import threading
@@ -53,6 +54,16 @@ def _dask():
     return distributed
 
 
+# what distributed's Client reads as a scheduler's address: an optional protocol, a host name,
+# an IPv4 or a bracketed IPv6 address, and a port
+_ADDRESS = re.compile(r"(?:(?:tcp|tls|ws|wss|ucx)://)?(?:\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9._-]+):(?P<port>\d{1,5})")
+
+
+def _address_ok(address: str) -> bool:
+    m = _ADDRESS.fullmatch(address.strip())
+    return m is not None and 0 < int(m["port"]) < 65536
+
+
 class TaskPool:
     """A context manager (re-entrant: nested uses share one cluster); :meth:`run` yields
     ``(index, outcome)`` as tasks finish."""
@@ -60,8 +71,10 @@ class TaskPool:
     def __init__(self, workers: int | None = None, scheduler: str | None = None, timeout: float = 20.0):
         if workers is not None:
             integer("workers", workers, 1)
-        if scheduler is not None and (not isinstance(scheduler, str) or not scheduler):
-            raise ParameterError(f"scheduler must be an address such as 'tcp://127.0.0.1:8786', got {scheduler!r}")
+        if scheduler is not None and not (isinstance(scheduler, str) and _address_ok(scheduler)):
+            raise ParameterError(f"scheduler must be a Dask scheduler's address, [tcp|tls|ws|wss|ucx]://HOST:PORT "
+                                 f"(e.g. tcp://127.0.0.1:8786), got {scheduler!r}", "scheduler", "an address",
+                                 scheduler)
         self.scheduler = scheduler
         self.timeout = timeout  # s, to reach the scheduler
         self.workers = default_workers() if workers is None else workers

@@ -128,12 +128,12 @@ def run_ranking(out: str | Path, trials: int = 24, samples: int = 12, seed: int 
     n = sc.nominal.n_joints
     tunable = [s for s in sc.controllers if s.controller.tuning_space()]
     variants = {c: replace(sc, options=replace(sc.options, **CONDITIONS[c][1])) for c in conditions}
+    pool = TaskPool(workers, scheduler)  # its arguments checked before any compile
     # every loop the study needs, compiled in parallel before any worker starts (workers load them
     # from the cache): each controller's own loop for its tuning (on the scenario as given), the
     # shared loop of each condition for the sweeps (sampled and continuous control compile apart)
     compile_missing(perturbed_jobs(sc, draw_sample(sc, seed + 1, 0)), workers, loops="own")
     compile_missing([j for v in variants.values() for j in perturbed_jobs(v, draw_sample(v, seed + 1, 0))], workers)
-    pool = TaskPool(workers, scheduler)
     tuned, specs = {}, []
     with pool:
         for spec in tunable:
