@@ -141,3 +141,30 @@ def test_list_robots_counts_each_joint_type():
     assert " 7 joints (revolute)  Franka Emika Panda" in rows["panda"]
     assert " 8 joints (5 revolute, 2 continuous, 1 prismatic)  " in rows["pr2_left"]
     assert "('" not in res.stdout  # no Python tuples
+
+
+@pytest.mark.parametrize("args, says", [
+    (["sweep", "sun2022", "--samples", "abc"], "slidingmode sweep: error: argument --samples: invalid int value: 'abc'"),
+    (["runn", "sun2022"], "invalid choice: 'runn'"),
+    (["list", "lwas"], "(did you mean 'laws'?)"),
+    (["run"], "slidingmode run: error: the following arguments are required: scenario"),
+    (["run", "sun2022", "extra"], "unrecognized arguments: extra"),
+])
+def test_a_bad_argument_is_one_line_with_a_near_miss(args, says):
+    """argparse printed its whole usage before the error (6 lines for a wrong --samples)."""
+    res = _cli(*args)
+    assert res.returncode == 2
+    assert res.stderr.count("\n") == 1 and says in res.stderr and "--help)" in res.stderr, res.stderr
+    if args[0] == "runn":
+        assert "(did you mean 'run'?)" in res.stderr
+
+
+def test_a_bad_start_method_is_refused_before_any_work(tmp_path):
+    import os
+
+    res = subprocess.run([sys.executable, "-m", "slidingmode.cli", "run", "sun2022", "--out", str(tmp_path / "o")],
+                         capture_output=True, text=True, timeout=120,
+                         env={**os.environ, "SLIDINGMODE_START_METHOD": "forkk"})
+    assert res.returncode == 2 and res.stderr.count("\n") == 1, res.stderr
+    assert "SLIDINGMODE_START_METHOD must be one of" in res.stderr and "'forkk'" in res.stderr
+    assert not (tmp_path / "o").exists() and "compiling" not in res.stderr

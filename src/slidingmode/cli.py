@@ -209,6 +209,21 @@ def _plot(args) -> int:
     return 0
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse, with a bad argument in one line (argparse prints the whole usage first)."""
+
+    def error(self, message: str):
+        import re
+
+        from slidingmode.params import did_you_mean
+
+        hint = ""
+        m = re.search(r"invalid choice: '([^']*)' \(choose from (.*)\)", message)
+        if m:  # a near miss of a command or a choice
+            hint = did_you_mean(m[1], re.findall(r"'([^']*)'", m[2]))
+        self.exit(2, f"{self.prog}: error: {message}{hint} (see {self.prog} --help)\n")
+
+
 def parser() -> argparse.ArgumentParser:
     def common(suppress: bool) -> argparse.ArgumentParser:
         c = argparse.ArgumentParser(add_help=False)
@@ -218,9 +233,9 @@ def parser() -> argparse.ArgumentParser:
                        **kw)
         return c
 
-    p = argparse.ArgumentParser(prog="slidingmode", parents=[common(False)],
-                                description="Robust sliding-mode tracking control of robot manipulators: reproduce "
-                                            "Sun (2022), run your own scenarios, laws and robots.")
+    p = _Parser(prog="slidingmode", parents=[common(False)],
+                description="Robust sliding-mode tracking control of robot manipulators: reproduce Sun (2022), "
+                            "run your own scenarios, laws and robots.")
     p.add_argument("--version", action="version", version=f"slidingmode {__version__}")
     sub = p.add_subparsers(dest="cmd", required=True, metavar="COMMAND")
     shared = [common(True)]
@@ -346,6 +361,9 @@ def main(argv: list[str] | None = None) -> int:
         # the interrupts' exceptions reach the clauses below even when the signal comes while
         # Python runs a callback that ignores exceptions (a gc or weakref callback, a __del__)
         with guarded_signals():
+            from slidingmode._workers import start_method
+
+            start_method()  # a bad SLIDINGMODE_START_METHOD is bad input, said before any work
             if args.fn is _run:
                 return _run(args, fb, argv)
             if args.fn in (_sweep, _tune, _study):  # a progress bar over their count, unless --quiet
