@@ -54,6 +54,8 @@ def short_sun2022_dict(horizon: float, controllers: tuple[str, ...]) -> dict:
     d["controllers"] = [c for c in d["controllers"] if c["id"] in controllers]
     d["figures"]["controllers"] = [controllers[0]]
     d["metrics"]["after"] = horizon / 2
+    if "load_time" in d.get("sweep", {}):  # the sweep's load step as the scenario's: 40-60 % of the run
+        d["sweep"]["load_time"] = {"uniform": [0.4 * horizon, 0.6 * horizon]}
     return d
 
 

@@ -144,3 +144,20 @@ def test_killed_sweep_resumes_to_the_same_files(short, tmp_path):
     assert res.returncode == 0, res.stderr
     for name in ("runs.parquet", "summary.csv", "envelopes.npz"):
         assert (killed / name).read_bytes() == (full / name).read_bytes(), name
+
+
+def test_a_load_time_distribution_past_the_horizon_is_refused():
+    """A fixed event after the horizon is refused; so is a sweep drawing load steps there (each
+    such draw was a sample without its load step, accepted silently)."""
+    d = short_sun2022_dict(2.0, ("rnftsmc",))
+    d["sweep"]["load_time"] = {"uniform": [0.0, 10.0]}
+    with pytest.raises(ScenarioError, match=r"sweep.load_time must lie within the horizon \[0, 2\] s, got uniform"):
+        scenario_from_dict(d)
+    d["sweep"]["load_time"] = {"normal": [5.0, 0.1]}
+    with pytest.raises(ScenarioError, match="got normal mean 5"):
+        scenario_from_dict(d)
+    d["sweep"]["load_time"] = {"unifrom": [0.5, 1.5]}
+    with pytest.raises(ScenarioError, match=r"\(did you mean 'uniform'\?\)"):
+        scenario_from_dict(d)
+    d["sweep"]["load_time"] = {"uniform": [0.5, 2.0]}
+    assert scenario_from_dict(d).sweep["load_time"].b == 2.0

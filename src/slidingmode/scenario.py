@@ -395,7 +395,7 @@ def scenario_from_dict(d: dict, name: str = "scenario", folder=None, origin: str
                                 f" ({', '.join(ids)})", "figures.controllers", "a controller id", c)
     from slidingmode.sampling import parse_sweep
 
-    sweep = _wrap("sweep", parse_sweep, d.get("sweep", {}), plant.model)
+    sweep = _wrap("sweep", parse_sweep, d.get("sweep", {}), plant.model, horizon)
     tuning = d.get("tuning", {})
     _check(tuning, "tuning", set(), {"itae", "chattering", "torque", "penalty", "samples"})
     out = {}
