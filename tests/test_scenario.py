@@ -4,7 +4,9 @@ import tomllib
 
 import pytest
 
+from slidingmode.errors import ParameterError
 from slidingmode.scenario import ScenarioError, dump_toml, load_scenario, scenario_from_dict
+from tests.conftest import short_sun2022_dict
 
 
 def test_resolved_toml_round_trips(sun2022, tmp_path):
@@ -87,3 +89,45 @@ def test_simulation_options_name_their_dotted_path(key, value, message):
     assert str(info.value) == message
     assert info.value.field == message.split(" must")[0]
     assert info.value.value == (value[1] if isinstance(value, list) else value)
+
+
+def _set(d, path, value):
+    *head, last = path
+    for k in head:
+        d = d[k]
+    d[last] = value
+
+
+@pytest.mark.parametrize("path, value, message", [
+    (("simulation", "method"), ["rk4"], "simulation.method must be one of ['euler', 'rk4'], got ['rk4']"),
+    (("simulation", "q_noise"), [[0.001], [0.001]], "simulation.q_noise[0] must be a number, got [0.001]"),
+    (("simulation", "torque_limit"), [1.0, 2.0, 3.0], "simulation.torque_limit must have 2 entries (one per joint)"),
+    (("simulation", "torque_limit"), "big", "simulation.torque_limit must be a number, got 'big'"),
+    (("plant", "scale"), -1.0, "plant.scale must be > 0, got -1.0"),
+    (("plant", "disturbance", 0, "joint"), 0, "plant.disturbance[0].joint must be an integer >= 1, got 0"),
+    (("plant", "events", 0, "set"), {"M2": 3.5}, "unknown parameter 'M2' of TwoLinkArm (did you mean 'm2'?)"),
+    (("controllers", 0, "beta"), [2.5, 2.5], "controllers.rnftsmc.beta[0] must satisfy 1 < beta < 2, got 2.5"),
+])
+def test_messages_name_the_value_that_is_wrong_by_its_dotted_path(path, value, message):
+    """Seen off the path: 'simulation: unhashable type', 'plant.scale.scale', a nested q_noise
+    flattened or failing in float(), and beta = 2.5 reported as alpha < beta."""
+    d = short_sun2022_dict(0.1, ("rnftsmc",))
+    d["plant"]["disturbance"] = d["plant"].get("disturbance") or [{"joint": 1, "amplitude": 0.5, "omega": 1.0}]
+    _set(d, path, value)
+    with pytest.raises(ScenarioError) as info:
+        scenario_from_dict(d)
+    assert message in str(info.value) and "\n" not in str(info.value), str(info.value)
+
+
+def test_a_joint_vector_is_flat():
+    from slidingmode._validate import joint_vector
+
+    with pytest.raises(ParameterError, match=r"q0 must have 2 entries \(one per joint\), got 1"):
+        joint_vector("q0", [[0.8, 1.5]], 2)  # it was flattened to (0.8, 1.5)
+    with pytest.raises(ParameterError, match=r"q0\[0\] must be a number, got \[0.8\]"):
+        joint_vector("q0", [[0.8], [1.5]], 2)
+    import numpy as np
+
+    with pytest.raises(ParameterError, match="must be a flat list of numbers"):
+        joint_vector("q0", np.zeros((1, 2)), 2)
+    assert joint_vector("q0", np.array([0.8, 1.5]), 2) == (0.8, 1.5)

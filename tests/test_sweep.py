@@ -146,18 +146,19 @@ def test_killed_sweep_resumes_to_the_same_files(short, tmp_path):
         assert (killed / name).read_bytes() == (full / name).read_bytes(), name
 
 
-def test_a_load_time_distribution_past_the_horizon_is_refused():
+def test_a_load_time_distribution_past_the_horizon_is_refused(tmp_path):
     """A fixed event after the horizon is refused; so is a sweep drawing load steps there (each
-    such draw was a sample without its load step, accepted silently)."""
+    such draw was a sample without its load step, accepted silently). A scenario that keeps such
+    a table still loads and runs: only a study that draws from it is refused, before any work."""
     d = short_sun2022_dict(2.0, ("rnftsmc",))
     d["sweep"]["load_time"] = {"uniform": [0.0, 10.0]}
-    with pytest.raises(ScenarioError, match=r"sweep.load_time must lie within the horizon \[0, 2\] s, got uniform"):
-        scenario_from_dict(d)
+    sc = scenario_from_dict(d)
+    with pytest.raises(ParameterError, match=r"sweep.load_time must lie within the horizon \[0, 2\] s, got uniform"):
+        run_sweep(sc, 2, 0, tmp_path / "out", workers=1, progress=False)
+    assert not (tmp_path / "out").exists()
     d["sweep"]["load_time"] = {"normal": [5.0, 0.1]}
-    with pytest.raises(ScenarioError, match="got normal mean 5"):
-        scenario_from_dict(d)
+    with pytest.raises(ParameterError, match="got normal mean 5"):
+        run_sweep(scenario_from_dict(d), 2, 0, tmp_path / "out", workers=1, progress=False)
     d["sweep"]["load_time"] = {"unifrom": [0.5, 1.5]}
     with pytest.raises(ScenarioError, match=r"\(did you mean 'uniform'\?\)"):
         scenario_from_dict(d)
-    d["sweep"]["load_time"] = {"uniform": [0.5, 2.0]}
-    assert scenario_from_dict(d).sweep["load_time"].b == 2.0

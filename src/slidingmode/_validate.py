@@ -19,13 +19,16 @@ def joint_vector(name: str, value, n: int | None = None) -> tuple[float, ...]:
 
     A scalar broadcasts to ``n`` joints (``n`` must then be given).
     """
-    if np.isscalar(value):
+    if np.isscalar(value) and not isinstance(value, str | bytes):
         if n is None:
             raise ParameterError(f"{name} must be a list with one value per joint, got {value!r}", name,
                                  "one value per joint", value)
         values = [value] * n
-    elif isinstance(value, Sequence | np.ndarray):
-        values = list(np.asarray(value, dtype=object).ravel())
+    elif isinstance(value, Sequence | np.ndarray) and not isinstance(value, str | bytes):
+        if isinstance(value, np.ndarray) and value.ndim != 1:
+            raise ParameterError(f"{name} must be a flat list of numbers (one per joint), got an array of shape "
+                                 f"{value.shape}", name, "a flat list", value.shape)
+        values = list(value)
         if n is not None and len(values) != n:
             raise ParameterError(f"{name} must have {n} entries (one per joint), got {len(values)}: {value!r}", name,
                                  f"{n} entries", value)

@@ -219,7 +219,10 @@ def did_you_mean(word: str, options) -> str:
     """`` (did you mean 'sign'?)`` for a near miss among ``options``, else ``""``."""
     if not isinstance(word, str):
         return ""
-    close = difflib.get_close_matches(word, [str(o) for o in options], n=1, cutoff=0.6)
+    options = [str(o) for o in options]
+    same_case = [o for o in options if o.lower() == word.lower()]  # 'M2' for 'm2'
+    # short names differ in one character of two or three ('m3' for 'm2'): a lower cutoff for them
+    close = same_case or difflib.get_close_matches(word, options, n=1, cutoff=0.5 if len(word) <= 3 else 0.6)
     return f" (did you mean {close[0]!r}?)" if close else ""
 
 
@@ -346,10 +349,13 @@ class Component:
                                          f"{n} joints", v.n_joints)
                 n = v.n_joints
             out[p.name] = v
-        for p in cls.params:  # constraints, now that every value is known
-            c = cls._constraints[p.name]
-            if c.bounds:
-                _check_bounds(p, c, f"{prefix}{p.name}", out)
+        # constraints, now that every value is known: each value's own range first (1 < beta < 2),
+        # then how the values compare (alpha > beta), so a message blames the value that is wrong
+        for relative in (False, True):
+            for p in cls.params:
+                c = cls._constraints[p.name]
+                if c.bounds:
+                    _check_bounds(p, c, f"{prefix}{p.name}", out, relative)
         object.__setattr__(self, "_values", out)
         object.__setattr__(self, "_n", n)
         for k, v in out.items():
@@ -601,10 +607,14 @@ def _coerce(p: Param, field: str, v):
     return v
 
 
-def _check_bounds(p: Param, c: Constraint, field: str, values: dict) -> None:
+def _check_bounds(p: Param, c: Constraint, field: str, values: dict, relative: bool) -> None:
+    """The bounds of ``c`` on ``p``'s value: those against numbers, or (``relative``) those
+    against other parameters."""
     v = values[p.name]
     items = v if isinstance(v, tuple) else (v,)
     for op, rhs in c.bounds:
+        if isinstance(rhs, str) != relative:
+            continue
         fn = _OPS[op][0]
         for i, x in enumerate(items):
             where = f"{field}[{i}]" if isinstance(v, tuple) else field

@@ -59,7 +59,7 @@ def plant_knobs(model) -> list[str]:
     return [k for k in ("payload_mass", "inertia_scale") if hasattr(model, k)]
 
 
-def parse_sweep(t, model=None, horizon: float | None = None) -> dict[str, Distribution]:
+def parse_sweep(t, model=None) -> dict[str, Distribution]:
     """The ``[sweep]`` table: ``{knob: {uniform = [lo, hi]} | {normal = [mean, sd]}}``, and a
     ``[sweep.plant]`` sub-table of distributions of single true-plant parameters of ``model``
     (absolute values, e.g. ``m2 = {normal = [2.0, 0.2]}``), kept as ``plant.<name>``."""
@@ -96,14 +96,21 @@ def parse_sweep(t, model=None, horizon: float | None = None) -> dict[str, Distri
             out[name] = Distribution(kind, float(vals[0]), float(vals[1]))
         except ParameterError as exc:
             raise ParameterError(f"sweep.{name}: {exc}", f"sweep.{name}", exc.constraint, exc.value) from None
-    d = out.get("load_time")
-    if d is not None and horizon is not None:
-        # as for a fixed event: a load step after the run would never happen, and each such draw
-        # would be a sample without the load step it is about
-        inside = (0.0 <= d.a and d.b <= horizon) if d.kind == "uniform" else 0.0 <= d.a <= horizon
-        if not inside:
-            what = f"uniform = [{d.a:g}, {d.b:g}]" if d.kind == "uniform" else f"normal mean {d.a:g}"
-            raise ParameterError(f"sweep.load_time must lie within the horizon [0, {horizon:g}] s, got {what}: "
-                                 "the load step of those draws would never happen", "sweep.load_time",
-                                 f"within [0, {horizon:g}]", d.to_dict())
     return out
+
+
+def check_load_time(sweep: dict, horizon: float) -> None:
+    """A study that draws ``load_time`` must draw it inside the run: as for a fixed event, a load
+    step after the horizon would never happen, and each such draw would be a sample without the
+    load step it is about. Checked where a study starts (a scenario may keep a ``[sweep]`` table
+    that its shortened ``run`` does not use)."""
+    d = sweep.get("load_time")
+    if d is None:
+        return
+    inside = (0.0 <= d.a and d.b <= horizon) if d.kind == "uniform" else 0.0 <= d.a <= horizon
+    if not inside:
+        what = f"uniform = [{d.a:g}, {d.b:g}]" if d.kind == "uniform" else f"normal mean {d.a:g}"
+        raise ParameterError(f"sweep.load_time must lie within the horizon [0, {horizon:g}] s, got {what}: the load "
+                             "step of those draws would never happen", "sweep.load_time", f"within [0, {horizon:g}]",
+                             d.to_dict())
+

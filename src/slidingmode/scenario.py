@@ -186,7 +186,7 @@ def _parse_model(t, path: str, extra: set[str], folder, base=None, base_spec=Non
         _check(t, path, set(), keys | {"type", "scale"} | extra)
         arm = base if base is not None else TwoLinkArm()
         if "scale" in t:
-            arm = _wrap(f"{path}.scale", arm.scaled, t["scale"])
+            arm = _wrap(path, arm.scaled, t["scale"])
         values = {k: v for k, v in t.items() if k in keys}
         return (_wrap(path, arm.with_params, **values) if values else arm), None
     if kind == "robot":
@@ -355,6 +355,7 @@ def scenario_from_dict(d: dict, name: str = "scenario", folder=None, origin: str
         raise ScenarioError("nominal: 'scale' belongs to the plant (the nominal model is what the controller knows)",
                             "nominal.scale", "absent", d["nominal"]["scale"])
     n = nominal.n_joints
+    _wrap("simulation", options.knobs, n)  # per-joint settings (torque_limit, q_noise, q_quantum): n of them
     plant, plant_spec = _parse_plant(d["plant"], nominal, nominal_spec, horizon, options.dt, folder)
     if plant.n_joints != n:
         raise ScenarioError(f"plant has {plant.n_joints} joints, the nominal model {n}", "plant", f"{n} joints",
@@ -395,7 +396,7 @@ def scenario_from_dict(d: dict, name: str = "scenario", folder=None, origin: str
                                 f" ({', '.join(ids)})", "figures.controllers", "a controller id", c)
     from slidingmode.sampling import parse_sweep
 
-    sweep = _wrap("sweep", parse_sweep, d.get("sweep", {}), plant.model, horizon)
+    sweep = _wrap("sweep", parse_sweep, d.get("sweep", {}), plant.model)
     tuning = d.get("tuning", {})
     _check(tuning, "tuning", set(), {"itae", "chattering", "torque", "penalty", "samples"})
     out = {}

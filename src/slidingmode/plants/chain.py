@@ -548,7 +548,11 @@ class SerialChain:
         object.__setattr__(self, "inertia_scale", positive("inertia_scale", self.inertia_scale))
         object.__setattr__(self, "payload_mass", nonnegative("payload_mass", self.payload_mass))
         if self.forward_algorithm not in FORWARD:
-            raise ParameterError(f"forward_algorithm must be one of {sorted(FORWARD)}, got {self.forward_algorithm!r}")
+            from slidingmode.params import did_you_mean
+
+            raise ParameterError(f"forward_algorithm must be one of {sorted(FORWARD)}, got {self.forward_algorithm!r}"
+                                 f"{did_you_mean(self.forward_algorithm, FORWARD)}", "forward_algorithm",
+                                 " or ".join(sorted(FORWARD)), self.forward_algorithm)
         rot, tr = np.asarray(self.tip_rotation, float).ravel(), np.asarray(self.tip_translation, float).ravel()
         if rot.shape != (9,) or tr.shape != (3,):
             raise ParameterError(f"{self.name}: tip_rotation needs 9 entries and tip_translation 3, got "
@@ -597,7 +601,11 @@ class SerialChain:
         allowed = {"payload_mass", "payload_com", "inertia_scale", "forward_algorithm"}
         unknown = set(changes) - allowed
         if unknown:
-            raise ParameterError(f"unknown parameter(s) {sorted(unknown)} of a SerialChain; known: {sorted(allowed)}")
+            from slidingmode.params import did_you_mean
+
+            first = sorted(unknown)[0]
+            raise ParameterError(f"unknown parameter {first!r} of a SerialChain{did_you_mean(first, allowed)}; known: "
+                                 f"{', '.join(sorted(allowed))}", first, "a known parameter", first)
         return replace(self, **changes)
 
     def mass_matrix(self, q) -> np.ndarray:

@@ -50,10 +50,11 @@ class SinusoidTerm:
 
     def __post_init__(self):
         if isinstance(self.joint, bool) or not isinstance(self.joint, int) or self.joint < 1:
-            raise ParameterError(f"disturbance term joint must be an integer >= 1, got {self.joint!r}")
-        object.__setattr__(self, "amplitude", scalar("disturbance amplitude", self.amplitude))
-        object.__setattr__(self, "omega", nonnegative("disturbance omega", self.omega))
-        object.__setattr__(self, "phase", scalar("disturbance phase", self.phase))
+            raise ParameterError(f"joint must be an integer >= 1, got {self.joint!r}", "joint", "an integer >= 1",
+                                 self.joint)
+        object.__setattr__(self, "amplitude", scalar("amplitude", self.amplitude))
+        object.__setattr__(self, "omega", nonnegative("omega", self.omega))
+        object.__setattr__(self, "phase", scalar("phase", self.phase))
 
 
 @dataclass(frozen=True)

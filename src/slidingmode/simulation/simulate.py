@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba.core.errors import NumbaError
 
-from slidingmode._validate import integer, joint_vector, nonnegative, positive
+from slidingmode._validate import integer, joint_vector, nonnegative, positive, scalar
 from slidingmode.errors import ParameterError, SimulationDivergedError
 from slidingmode.observers import NoObserver, Observer
 from slidingmode.plants.true_plant import TruePlant
@@ -63,7 +63,7 @@ class SimOptions:
 
     def __post_init__(self):
         object.__setattr__(self, "dt", positive("dt", self.dt))
-        if self.method not in METHODS:
+        if not isinstance(self.method, str) or self.method not in METHODS:
             from slidingmode.params import did_you_mean
 
             raise ParameterError(f"method must be one of {sorted(METHODS)}, got {self.method!r}"
@@ -75,11 +75,14 @@ class SimOptions:
         self.steps_per("log_interval", self.log_interval)
         for name in ("max_abs", "max_state", "max_torque"):
             object.__setattr__(self, name, positive(name, getattr(self, name)))
-        for name in ("torque_limit", "q_noise", "q_quantum"):
-            if isinstance(getattr(self, name), list | np.ndarray):
-                object.__setattr__(self, name, tuple(float(v) for v in getattr(self, name)))
-        if not isinstance(self.delay, bool):
+        for name in ("torque_limit", "q_noise", "q_quantum"):  # a number, or one per joint
+            v = getattr(self, name)
+            if v is not None or name != "torque_limit":
+                object.__setattr__(self, name, joint_vector(name, v) if isinstance(v, list | tuple | np.ndarray)
+                                   else scalar(name, v))
+        if not isinstance(self.delay, bool | np.bool_):
             raise ParameterError(f"delay must be true or false, got {self.delay!r}", "delay", "a boolean", self.delay)
+        object.__setattr__(self, "delay", bool(self.delay))
         # the compiled loop seeds NumPy's generator with a 32-bit integer: a larger seed would
         # give the noise of another seed without a word (2**32 that of 0)
         integer("seed", self.seed, 0, 2**32 - 1)

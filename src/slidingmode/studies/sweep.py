@@ -48,7 +48,7 @@ import numpy as np
 from slidingmode import metrics as mt
 from slidingmode._validate import ParameterError, integer
 from slidingmode.io import atomic_path, write_text
-from slidingmode.sampling import KNOBS, Distribution, parse_sweep  # noqa: F401  (re-exported)
+from slidingmode.sampling import KNOBS, Distribution, check_load_time, parse_sweep  # noqa: F401  (re-exported)
 from slidingmode.simulation import Job, SimulationDivergedError, compile_missing
 from slidingmode.simulation.batch import shared_loops
 from slidingmode.studies.cluster import TaskPool
@@ -208,6 +208,7 @@ def run_sweep(sc, samples: int, seed: int, out: str | Path, workers: int | None 
     if not sc.sweep:
         raise ParameterError(f"scenario {sc.name!r} has no [sweep] table of distributions")
     samples, chunk, seed = integer("samples", samples, 1), integer("chunk", chunk, 1), integer("seed", seed)
+    check_load_time(sc.sweep, sc.horizon)
     pool = pool or TaskPool(workers, scheduler)  # a pool passed in (a study's) overrides workers/scheduler
     out = Path(out)
     cdir = out / "chunks"

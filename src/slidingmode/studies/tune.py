@@ -44,6 +44,7 @@ from slidingmode import metrics as mt
 from slidingmode._validate import ParameterError, integer
 from slidingmode.errors import StorageError
 from slidingmode.io import write_text
+from slidingmode.sampling import check_load_time
 from slidingmode.simulation import SimulationDivergedError, compile_missing
 from slidingmode.studies.cluster import TaskPool
 from slidingmode.studies.progress import progress_bar
@@ -143,6 +144,7 @@ def objective_jobs(sc, cid: str, table: dict, samples: int, seed: int) -> list:
         return perturbed_jobs(one, {})
     if not sc.sweep:
         raise ParameterError(f"tuning over samples needs a [sweep] table in scenario {sc.name!r}")
+    check_load_time(sc.sweep, sc.horizon)
     return [perturbed_jobs(one, draw_sample(sc, seed, i))[0] for i in range(samples)]
 
 
