@@ -45,12 +45,27 @@ class TruePlant:
     events: tuple[ParameterEvent, ...] = ()
 
     def __post_init__(self):
-        n = self.model.n_joints
+        n = getattr(self.model, "n_joints", None)
+        if not isinstance(n, int) or not hasattr(self.model, "with_params"):
+            raise ParameterError(f"model must be an arm model (e.g. slidingmode.TwoLinkArm, or a robot's SerialChain), "
+                                 f"got {type(self.model).__name__}", "model", "an arm model", self.model)
+        from slidingmode.plants.base import Friction
+
         if self.friction is None:
             object.__setattr__(self, "friction", ViscousCoulombFriction.none(n))
+        elif not isinstance(self.friction, Friction):
+            raise ParameterError(f"friction must be a friction model (e.g. slidingmode.ViscousCoulombFriction) or "
+                                 f"None, got {type(self.friction).__name__}", "friction", "a Friction", self.friction)
         else:
             object.__setattr__(self, "friction", self.friction.resolved(n))
+        if not isinstance(self.disturbance, SinusoidalDisturbance):
+            raise ParameterError(f"disturbance must be a slidingmode.SinusoidalDisturbance, got "
+                                 f"{type(self.disturbance).__name__}", "disturbance", "a SinusoidalDisturbance",
+                                 self.disturbance)
         self.disturbance.check_joints(n)
+        if not isinstance(self.events, list | tuple) or not all(isinstance(e, ParameterEvent) for e in self.events):
+            raise ParameterError(f"events must be a list of slidingmode.ParameterEvent (time, set), got "
+                                 f"{self.events!r}", "events", "ParameterEvents", self.events)
         events = tuple(sorted(self.events, key=lambda e: e.time))
         for e in events:
             self.model.with_params(**e.set)  # validates names and values now

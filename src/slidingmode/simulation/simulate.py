@@ -203,6 +203,11 @@ def check_run(plant, nominal, controller, reference, observer, q0, qd0, horizon,
         raise ParameterError(f"observer must be a slidingmode Observer or None, got {type(observer).__name__}",
                              "observer", "an Observer", observer)
     observer = observer.resolved(n)
+    from slidingmode.reference import Reference
+
+    if not isinstance(reference, Reference):
+        raise ParameterError(f"reference must be a slidingmode.Reference (e.g. Reference.sun2022()), got "
+                             f"{type(reference).__name__}", "reference", "a Reference", reference)
     reference.check_joints(n)
     mode = "sampled" if options.sampled else "continuous"
     if mode not in controller.modes:
@@ -250,7 +255,11 @@ def simulate(
     e.g. one for every controller of a batch; by default the run's own (:meth:`Loop.of`). The
     result is the same either way.
     """
-    options = options or SimOptions()
+    options = SimOptions() if options is None else options
+    if not isinstance(options, SimOptions):
+        raise ParameterError(f"options must be a slidingmode.SimOptions (e.g. SimOptions(dt=1e-4)), got "
+                             f"{type(options).__name__}", "options", "a SimOptions", options)
+    t0 = scalar("t0", t0)
     controller, observer, q0, qd0, horizon, nsteps, log_every, ctrl_every = check_run(
         plant, nominal, controller, reference, observer, q0, qd0, horizon, options)
     n = plant.n_joints
