@@ -168,3 +168,18 @@ def test_a_bad_start_method_is_refused_before_any_work(tmp_path):
     assert res.returncode == 2 and res.stderr.count("\n") == 1, res.stderr
     assert "SLIDINGMODE_START_METHOD must be one of" in res.stderr and "'forkk'" in res.stderr
     assert not (tmp_path / "o").exists() and "compiling" not in res.stderr
+
+
+def test_a_controllers_fragment_is_checked_as_a_scenario_is(tmp_path):
+    """--add-controllers: a table other than [[controllers]] was ignored silently, a law of the
+    other control mode failed after the compile without its field, and errors called the
+    fragment a scenario."""
+    (tmp_path / "extra.toml").write_text('[simulation]\nhorizon = 1.0\n\n[[controllers]]\nid = "x"\nlaw = "ctc_pd"\n')
+    res = _cli("run", "sun2022", "--no-figures", "--add-controllers", str(tmp_path / "extra.toml"), "--out",
+               str(tmp_path / "o"))
+    assert res.returncode == 2 and res.stderr.count("\n") == 1, res.stderr
+    assert f"--add-controllers {str(tmp_path / 'extra.toml')!r}: the fragment: unknown key 'simulation'" in res.stderr
+    res = _cli("run", "sun2022", "--no-figures", "--add-controllers", str(tmp_path / "none.toml"), "--out",
+               str(tmp_path / "o"))
+    assert res.returncode == 2 and "none.toml': no such file" in res.stderr, res.stderr
+    assert not (tmp_path / "o").exists()

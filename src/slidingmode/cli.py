@@ -255,7 +255,8 @@ def parser() -> argparse.ArgumentParser:
         rp.add_argument("--no-figures", action="store_true", help="write the tables, trajectories and report only")
         rp.add_argument("--only", action="append", metavar="ID", help="run only this controller id (repeatable)")
         rp.add_argument("--add-controllers", metavar="FILE",
-                        help="add the [[controllers]] of a TOML fragment (e.g. the best.toml that tune writes)")
+                        help="add the [[controllers]] of a TOML fragment (e.g. the best.toml that tune writes); "
+                             "one with an id of the scenario replaces that controller")
         rp.add_argument("--mujoco", action="store_true",
                         help="also run rnftsmc with the true plant on MuJoCo and compare in the report")
         rp.set_defaults(fn=_run)
@@ -278,7 +279,8 @@ def parser() -> argparse.ArgumentParser:
     wp.add_argument("--chunk", type=int, default=8, help="samples per saved chunk (the unit of resumption)")
     wp.add_argument("--out", metavar="DIR", help="output folder (default: results/NAME-sweep)")
     wp.add_argument("--no-figures", action="store_true", help="write the tables only")
-    wp.add_argument("--add-controllers", metavar="FILE", help="add the [[controllers]] of a TOML fragment")
+    wp.add_argument("--add-controllers", metavar="FILE",
+                    help="add the [[controllers]] of a TOML fragment; one with an id of the scenario replaces it")
     wp.set_defaults(fn=_sweep)
     tp = sub.add_parser("tune", help="tune one controller's gains with Optuna (resumable through its storage)")
     tp.add_argument("scenario", help="built-in name or TOML file")

@@ -335,6 +335,16 @@ _TOP = {"name", "description", "simulation", "initial", "nominal", "plant", "ref
         "figures", "sweep", "tuning"}
 
 
+def check_control_mode(spec: ControllerSpec, options) -> None:
+    """A law defined for sampled control only (or continuous only) in a scenario of the other mode
+    is refused by its field."""
+    mode = "sampled" if options.sampled else "continuous"
+    if mode not in spec.controller.modes:
+        raise ScenarioError(f"controllers.{spec.id}.law: {type(spec.controller).__name__} is defined for "
+                            f"{' and '.join(spec.controller.modes)} control only; set simulation.control_period",
+                            f"controllers.{spec.id}.law", "a control mode", mode)
+
+
 def scenario_from_dict(d: dict, name: str = "scenario", folder=None, origin: str = "", text: str = "") -> Scenario:
     _check(d, "scenario", {"simulation", "initial", "nominal", "plant", "reference", "controllers"}, _TOP)
     for key in ("name", "description"):
@@ -372,11 +382,7 @@ def scenario_from_dict(d: dict, name: str = "scenario", folder=None, origin: str
     specs: list[ControllerSpec] = []
     for i, c in enumerate(ctrls):
         specs.append(_parse_controller(c, i, n, folder, [s.id for s in specs]))
-        mode = "sampled" if options.sampled else "continuous"
-        if mode not in specs[-1].controller.modes:
-            raise ScenarioError(f"controllers.{specs[-1].id}.law: {type(specs[-1].controller).__name__} is defined for "
-                                f"{' and '.join(specs[-1].controller.modes)} control only; set "
-                                "simulation.control_period", f"controllers.{specs[-1].id}.law", "a control mode", mode)
+        check_control_mode(specs[-1], options)
     ids = [c.id for c in specs]
     m = d.get("metrics", {})
     _check(m, "metrics", set(), {"after", "convergence_tol", "reaching_tol"})

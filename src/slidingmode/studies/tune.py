@@ -434,21 +434,34 @@ def run_tune(sc, cid: str, trials: int, out: str | Path, storage: str | None = N
 
 
 def merge_controllers(sc, fragment_path: str | Path):
-    """``sc`` with the ``[[controllers]]`` of a TOML fragment added (or replacing equal ids)."""
+    """``sc`` with the ``[[controllers]]`` of a TOML fragment added; a controller of the fragment
+    whose id the scenario has replaces it (so the ``best.toml`` of a tuning reruns the scenario
+    with the tuned gains). The fragment holds nothing else, and its controllers are checked as a
+    scenario's are (keys, gains, the control mode); errors name the fragment."""
     import tomllib
 
-    from slidingmode.scenario import ScenarioError, _parse_controller, read_text
+    from slidingmode.params import check_keys
+    from slidingmode.scenario import ScenarioError, _parse_controller, check_control_mode, read_text
 
-    text, _, folder, _ = read_text(fragment_path)
+    where = f"--add-controllers {str(fragment_path)!r}"
     try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{fragment_path}: not valid TOML: {exc}", "controllers", "valid TOML", None) from None
-    extra = data.get("controllers")
-    if not isinstance(extra, list) or not extra:
-        raise ScenarioError(f"{fragment_path}: needs a [[controllers]] array", "controllers", "an array", None)
-    specs = []
-    for i, t in enumerate(extra):
-        specs.append(_parse_controller(t, i, sc.nominal.n_joints, folder or sc.folder, [s.id for s in specs]))
+        if not Path(fragment_path).exists():  # (read_text would offer the built-in scenarios)
+            raise ScenarioError("no such file", "controllers", "a file", str(fragment_path))
+        text, _, folder, _ = read_text(fragment_path)
+        try:
+            data = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as exc:
+            raise ScenarioError(f"not valid TOML: {exc}", "controllers", "valid TOML", None) from None
+        check_keys(data, "the fragment", {"controllers"}, set(), ScenarioError)
+        extra = data.get("controllers")
+        if not isinstance(extra, list) or not extra:
+            raise ScenarioError("needs a [[controllers]] array", "controllers", "an array", None)
+        specs = []
+        for i, t in enumerate(extra):
+            specs.append(_parse_controller(t, i, sc.nominal.n_joints, folder or sc.folder, [s.id for s in specs]))
+            check_control_mode(specs[-1], sc.options)
+    except ScenarioError as exc:
+        msg = str(exc).replace(f"scenario {str(fragment_path)!r} ", "the file ")
+        raise ScenarioError(f"{where}: {msg}", exc.field, exc.constraint, exc.value) from None
     ids = {s.id for s in specs}
     return replace(sc, controllers=tuple(c for c in sc.controllers if c.id not in ids) + tuple(specs))
