@@ -131,3 +131,11 @@ def test_a_joint_vector_is_flat():
     with pytest.raises(ParameterError, match="must be a flat list of numbers"):
         joint_vector("q0", np.zeros((1, 2)), 2)
     assert joint_vector("q0", np.array([0.8, 1.5]), 2) == (0.8, 1.5)
+
+
+def test_a_byte_order_mark_is_read_as_the_text_it_starts(tmp_path):
+    """Windows editors may start a UTF-8 file with a BOM: tomllib said 'Invalid statement (at
+    line 1, column 1)' without naming it."""
+    text = load_scenario("sun2022").text
+    (tmp_path / "bom.toml").write_bytes(b"\xef\xbb\xbf" + text.encode())
+    assert load_scenario(tmp_path / "bom.toml").controllers == load_scenario("sun2022").controllers

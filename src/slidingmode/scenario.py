@@ -450,7 +450,7 @@ def read_text(source) -> tuple[str, str, Path | None, str]:
         raise ScenarioError(f"scenario {where!r} is a binary file, not TOML text (a NUL byte at offset {nul})",
                             "scenario", "UTF-8 text", where)
     try:
-        text = data.decode("utf-8")
+        text = data.decode("utf-8-sig")  # a byte-order mark (as some Windows editors write) is not TOML's
     except UnicodeDecodeError as exc:
         line = data[:exc.start].count(b"\n") + 1
         raise ScenarioError(f"scenario {where!r} is not UTF-8 text (byte 0x{data[exc.start]:02x} at offset "
