@@ -585,7 +585,10 @@ def _as_names(path, what, value) -> tuple[str, ...] | None:
         raise ParameterError(f"{path}: {what} must be a list of joint names, got {value!r}") from None
     for v in names:
         if not isinstance(v, str):
-            raise ParameterError(f"{path}: {what} must be a list of joint names, got {v!r}")
+            raise ParameterError(f"{path}: {what} must be a list of joint names, got {v!r}", what, "joint names", v)
+    twice = next((v for i, v in enumerate(names) if v in names[:i]), None)
+    if twice is not None:  # it was dropped silently
+        raise ParameterError(f"{path}: {what} names joint {twice!r} twice", what, "each joint once", twice)
     return names
 
 
