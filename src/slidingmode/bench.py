@@ -6,6 +6,7 @@ import statistics
 import time
 
 from slidingmode._validate import integer
+from slidingmode.errors import SimulationDivergedError
 from slidingmode.scenario import Scenario
 from slidingmode.simulation import simulate
 
@@ -20,8 +21,11 @@ def bench(sc: Scenario, controller: str | None = None, repeat: int = 10) -> dict
     spec = sc.controller(cid)
 
     def once():
-        return simulate(sc.plant, sc.nominal, spec.controller, sc.reference, q0=sc.q0, qd0=sc.qd0,
-                        horizon=sc.horizon, observer=spec.observer, options=sc.options)
+        try:
+            return simulate(sc.plant, sc.nominal, spec.controller, sc.reference, q0=sc.q0, qd0=sc.qd0,
+                            horizon=sc.horizon, observer=spec.observer, options=sc.options)
+        except SimulationDivergedError as exc:
+            raise exc.for_controller(cid) from None
 
     t0 = time.perf_counter()
     warm = once()
