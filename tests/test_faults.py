@@ -293,3 +293,24 @@ def test_version_and_every_flag_has_help():
     walk(parser(), "slidingmode")
     res = subprocess.run([*CLI, "run", "--help"], capture_output=True, text=True, timeout=60)
     assert res.returncode == 0 and "--only ID" in res.stdout and "--add-controllers FILE" in res.stdout
+
+
+def test_a_symlinked_out_replaces_the_folder_it_points_to_and_keeps_the_link(tmp_path):
+    """``--out latest`` where ``latest -> real/run1``: run1 gets the new files, the link stays a
+    link, and nothing is left beside either."""
+    from slidingmode import io
+
+    real = tmp_path / "real"
+    with io.staged(real / "run1") as d:
+        io.write_text(d / "a.csv", "old\n")
+    (tmp_path / "latest").symlink_to("real/run1")
+    with io.staged(tmp_path / "latest") as d:
+        io.write_text(d / "a.csv", "new\n")
+    assert (tmp_path / "latest").is_symlink() and os.readlink(tmp_path / "latest") == "real/run1"
+    assert (real / "run1" / "a.csv").read_text() == "new\n"
+    assert _leftovers(tmp_path) == [] and _leftovers(real) == [] and sorted(os.listdir(real)) == ["run1"]
+    (tmp_path / "dangling").symlink_to("real/run2")  # a link to a folder not made yet: made there
+    with io.staged(tmp_path / "dangling") as d:
+        io.write_text(d / "a.csv", "two\n")
+    assert (tmp_path / "dangling").is_symlink() and (real / "run2" / "a.csv").read_text() == "two\n"
+    assert _leftovers(real) == []

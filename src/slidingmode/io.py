@@ -121,24 +121,28 @@ def check_out(out: str | Path) -> Path:
 def staged(out: str | Path):
     """Yield a fresh folder beside ``out`` to write a run into; when the block ends it replaces
     ``out`` (an earlier run's folder is removed only after the new one is in place). If the block
-    fails for any reason, the fresh folder is removed and ``out`` is left as it was."""
+    fails for any reason, the fresh folder is removed and ``out`` is left as it was.
+
+    An ``out`` that is a symbolic link (a ``latest`` pointing at a run) is followed: the folder it
+    points to is replaced, beside itself, and the link stays."""
     out = check_out(out)
+    target = Path(os.path.realpath(out))  # what is replaced: the link's target, not the link
     try:
-        out.resolve().parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.resolve().parent))
+        target.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent))
         os.chmod(tmp, 0o777 & ~_umask())
     except OSError as exc:
         raise _fail(exc, "creating a folder beside", out) from None
     try:
         yield tmp
         (tmp / MARKER).write_text("written by slidingmode; this folder may be replaced by the next run into it\n")
-        if out.exists():
-            old = out.resolve().parent / f".{out.name}.old-{uuid.uuid4().hex[:8]}"
-            os.replace(out, old)
-            os.replace(tmp, out)
+        if target.exists():
+            old = target.parent / f".{target.name}.old-{uuid.uuid4().hex[:8]}"
+            os.replace(target, old)
+            os.replace(tmp, target)
             shutil.rmtree(old, ignore_errors=True)
         else:
-            os.replace(tmp, out)
+            os.replace(tmp, target)
     except BaseException as exc:
         shutil.rmtree(tmp, ignore_errors=True)
         if isinstance(exc, OSError) and not isinstance(exc, OutputError):
