@@ -73,6 +73,11 @@ def _run(args, fb, argv) -> int:
                  "runs load it from the cache)")
     fb.phase(f"running {len(jobs)} controller{'s' if len(jobs) != 1 else ''} of {sc.name} over {sc.horizon:g} s")
     run = run_scenario(sc, only, theory=not only)
+    if not run.results:  # every run diverged: nothing to write, and an earlier run's folder stays as it was
+        for exc in run.failed.values():
+            print(f"slidingmode: {exc}", file=sys.stderr)
+        print(f"slidingmode: every run diverged: nothing written ({out} left as it was)", file=sys.stderr)
+        return 1
     if args.mujoco:
         fb.phase("running rnftsmc with MuJoCo as the true plant")
         run.engines = mujoco_comparison(sc)
