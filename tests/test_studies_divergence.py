@@ -107,6 +107,7 @@ def test_a_diverging_trial_scores_the_penalty_and_records_the_divergence(tmp_pat
     assert bad.diverged_signal.isin(["position", "velocity"]).all() and bad.diverged_t.between(0, sc.horizon).all()
     assert table[table.diverged_runs == 0].diverged_signal.isna().all()
     assert res["finite"] and res["best_diverged_runs"] == 0 and res["best_value"] < penalty
+    assert not res["all_diverged"] and res["paths"]["best"].is_file()  # some diverged: the best gains are a result
     study = optuna.load_study(study_name=f"{sc.name}-ctc_pd", storage=res["storage"])
     trials = {t.user_attrs["index"]: t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE}
     for row in bad.itertuples():
@@ -147,3 +148,57 @@ def test_ranking_report_says_how_many_runs_diverged():
     text = report(rank_table(calm["continuous"], "continuous"), claims, tuned, calm,
                   dict(name="x", trials=1, samples=6, seed=0, batch=1, tune_samples=0, where="here", seconds=1.0))
     assert "No run diverged." in text
+
+
+def _cli(*args, cwd=None):
+    import subprocess
+    import sys
+
+    return subprocess.run([sys.executable, "-m", "slidingmode", *args], capture_output=True, text=True, timeout=600,
+                          cwd=cwd)
+
+
+def _short_file(tmp_path, name, controllers=("rnftsmc", "nftsmc"), **simulation):
+    import tomli_w
+
+    from tests.conftest import short_sun2022_dict
+
+    d = short_sun2022_dict(0.05, controllers)
+    d["simulation"].update(simulation)
+    p = tmp_path / f"{name}.toml"
+    p.write_text(tomli_w.dumps(d))
+    return p
+
+
+def test_a_sweep_where_a_controller_diverged_on_every_sample_says_so_and_exits_1(tmp_path):
+    """Peak torques over samples 0-3 of seed 0: rnftsmc 234, 314, 285, 243 N m; nftsmc 214, 294,
+    265, 223. A bound of 230 fails rnftsmc on every sample and nftsmc on two; 240 fails both on
+    some only (then the flagged rows are data, and the exit is 0)."""
+    f = _short_file(tmp_path, "s230", max_torque=230.0)
+    res = _cli("sweep", str(f), "--samples", "4", "--workers", "1", "--no-figures", "-q", "--out", str(tmp_path / "a"))
+    assert res.returncode == 1, res.stderr
+    assert res.stderr.strip().splitlines() == [
+        "slidingmode: every sample of controller 'rnftsmc' diverged (4 of 4); the first, sample 0: simulation "
+        "diverged at t = 0 s: torque of joint 2 exceeded max_torque = 230 (value -234.17278517331272)"]
+    summ = pd.read_csv(tmp_path / "a" / "summary.csv")  # the files are written all the same
+    count = summ[summ.metric == "diverged_runs"].set_index("controller")["mean"]
+    assert count.to_dict() == {"nftsmc": 2.0, "rnftsmc": 4.0}
+    f = _short_file(tmp_path, "s240", max_torque=240.0)
+    res = _cli("sweep", str(f), "--samples", "4", "--workers", "1", "--no-figures", "-q", "--out", str(tmp_path / "b"))
+    assert res.returncode == 0 and res.stderr == "", res.stderr
+    runs = pd.read_parquet(tmp_path / "b" / "runs.parquet")
+    assert runs.groupby("controller")["diverged"].sum().to_dict() == {"nftsmc": 2, "rnftsmc": 3}
+
+
+def test_tuning_where_every_trial_diverged_writes_no_best_gains_and_exits_1(tmp_path):
+    pytest.importorskip("optuna")
+    f = _short_file(tmp_path, "t", ("rnftsmc", "ctc_pd"), max_abs=0.5)  # q1 starts at 0.8: beyond, whatever the gains
+    out = tmp_path / "t-tune"
+    res = _cli("tune", str(f), "--controller", "ctc_pd", "--trials", "2", "--batch", "2", "--workers", "1", "-q",
+               "--out", str(out))
+    assert res.returncode == 1 and res.stdout == "", (res.stdout, res.stderr)
+    assert res.stderr.strip().splitlines() == [
+        f"slidingmode: every trial of controller 'ctc_pd' diverged (2 of 2; trial 0 at t = 0 s, position): no best "
+        f"gains, no best.toml written; the trials are in {out / 'trials.csv'}"]
+    assert not (out / "best.toml").exists()
+    assert (pd.read_csv(out / "trials.csv").diverged_runs == 1).all()

@@ -173,14 +173,17 @@ def _bench(args) -> int:
 
 
 def _sweep(args, fb) -> int:
-    from slidingmode.studies.sweep import run_sweep
+    from slidingmode.studies.sweep import every_sample_diverged, run_sweep
 
     t0 = time.perf_counter()
     sc = _load(args.scenario, args.add_controllers)
     paths = run_sweep(sc, args.samples, args.seed, args.out or os.path.join("results", f"{sc.name}-sweep"),
                       args.workers, args.chunk, not args.no_figures, progress=fb.enabled, scheduler=args.scheduler)
     print(f"wrote {len(paths)} files in {time.perf_counter() - t0:.1f} s")
-    return 0
+    lost = every_sample_diverged(paths["runs"])  # flagged rows are data; a controller with no finished run is not
+    for line in lost:
+        print(f"slidingmode: {line}", file=sys.stderr)
+    return 1 if lost else 0
 
 
 def _tune(args, fb) -> int:
@@ -190,6 +193,13 @@ def _tune(args, fb) -> int:
     res = run_tune(sc, args.controller, args.trials, args.out or os.path.join("results", f"{sc.name}-tune"),
                    args.storage, args.seed, args.workers, args.scheduler, args.batch, args.samples,
                    progress=fb.enabled)
+    if res["all_diverged"]:
+        first = res["first_diverged"]
+        t = "" if first["diverged_t"] is None else f" at t = {first['diverged_t']:.6g} s"
+        print(f"slidingmode: every trial of controller {args.controller!r} diverged ({res['trials']} of "
+              f"{res['trials']}; trial {first['trial']}{t}, {first['diverged_signal']}): no best gains, no best.toml "
+              f"written; the trials are in {res['paths']['trials']}", file=sys.stderr)
+        return 1
     print(f"{res['trials']} trials in {res['storage']}; best objective {res['best_value']:.6g} with "
           f"{res['best_params']}; wrote {res['paths']['best']}")
     return 0

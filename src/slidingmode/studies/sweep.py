@@ -274,6 +274,23 @@ def run_sweep(sc, samples: int, seed: int, out: str | Path, workers: int | None 
     return paths
 
 
+def every_sample_diverged(runs) -> list[str]:
+    """One line per controller whose every sample diverged (``runs``: the ``runs.parquet`` table
+    or its path), saying where the first one did: what ``slidingmode sweep`` reports (and exits 1
+    on); a controller with some samples finished is not named (its diverged rows are data)."""
+    import pandas as pd
+
+    if not isinstance(runs, pd.DataFrame):
+        runs = pd.read_parquet(runs)
+    lines = []
+    for cid, g in runs.groupby("controller", sort=False):
+        if len(g) and g["diverged"].all():
+            first = g.sort_values("sample", kind="stable").iloc[0]
+            lines.append(f"every sample of controller {cid!r} diverged ({len(g)} of {len(g)}); the first, sample "
+                         f"{int(first['sample'])}: {first['error']}")
+    return lines
+
+
 def ci95_half(x: np.ndarray) -> float:
     """The half-width of the 95 % Student t interval of the mean of ``x`` (NaN below 2 values)."""
     from scipy.stats import t

@@ -21,7 +21,8 @@ workers. Running the same command again continues the study up to ``--trials`` t
 killed at any moment (trials asked but not told included) resumes to the same trials and files.
 The best gains are written as ``DIR/best.toml``, a ``[[controllers]]`` fragment that
 ``slidingmode run`` and ``sweep`` accept with ``--add-controllers``; ``DIR/trials.csv`` lists every
-trial.
+trial. When every run of every trial diverged there are no best gains (only the penalty was
+scored): no ``best.toml``, and ``slidingmode tune`` says so and exits 1.
 """
 
 from __future__ import annotations
@@ -421,7 +422,14 @@ def run_tune(sc, cid: str, trials: int, out: str | Path, storage: str | None = N
     import tomli_w
 
     paths = {"best": out / "best.toml", "trials": out / "trials.csv"}
-    write_text(paths["best"], tomli_w.dumps(fragment))
+    # every run of every trial diverged: the best "gains" only scored the penalty, no result to
+    # load back; best.toml is not written (nor an older one left to pass for this study's)
+    runs = max(samples, 1)
+    all_diverged = all(t.user_attrs.get("diverged_runs", 0) >= runs for _, t in done)
+    if all_diverged:
+        paths.pop("best").unlink(missing_ok=True)
+    else:
+        write_text(paths["best"], tomli_w.dumps(fragment))
     rows = [{"trial": i, "value": t.value, "diverged_runs": t.user_attrs.get("diverged_runs", 0),
              "diverged_signal": t.user_attrs.get("diverged_signal", ""),
              "diverged_t": t.user_attrs.get("diverged_t", math.nan),
@@ -430,7 +438,9 @@ def run_tune(sc, cid: str, trials: int, out: str | Path, storage: str | None = N
     return {"best_value": best.value, "best_params": best.params, "best_trial": best_index, "trials": len(done),
             "samples": samples, "storage": shown, "paths": paths, "storage_retries": db_call.retries,
             "best_diverged_runs": best.user_attrs.get("diverged_runs", 0),
-            "finite": math.isfinite(best.value) and best.value < w["penalty"]}
+            "finite": math.isfinite(best.value) and best.value < w["penalty"], "all_diverged": all_diverged,
+            "first_diverged": None if not all_diverged else
+            {"trial": done[0][0], **{k: done[0][1].user_attrs.get(k) for k in ("diverged_signal", "diverged_t")}}}
 
 
 def merge_controllers(sc, fragment_path: str | Path):
