@@ -186,3 +186,30 @@ def test_to_xarray_carries_every_signal_with_its_units_and_the_file_is_compresse
         run = run_scenario(load_scenario(str(f)), ["rnftsmc"], theory=False)
         np.testing.assert_array_equal(nc.e.sel(controller="rnftsmc").values, run.results["rnftsmc"].e)
         np.testing.assert_array_equal(nc.tau.sel(controller="rnftsmc").values, run.results["rnftsmc"].tau)
+
+
+def test_plot_of_a_damaged_trajectories_file_is_one_line_naming_it(tmp_path):
+    """A cut-short, overwritten or foreign trajectories.nc is bad input (exit 2), not a bug."""
+    import tomli_w
+
+    from tests.conftest import short_sun2022_dict
+
+    f = tmp_path / "s.toml"
+    f.write_text(tomli_w.dumps(short_sun2022_dict(0.05, ("rnftsmc", "nftsmc"))))
+    out = tmp_path / "o"
+    res = _cli("run", str(f), "--out", str(out), "--no-figures", "-q")
+    assert res.returncode == 0, res.stderr
+    nc = out / "trajectories.nc"
+    good = nc.read_bytes()
+    foreign = tmp_path / "foreign.nc"
+    xr.Dataset({"a": ("x", [1.0, 2.0])}).to_netcdf(foreign, engine="h5netcdf")
+    for damaged, why in ((good[:3000], "truncated file"), (b"not hdf5\n", "file signature not found"),
+                         (foreign.read_bytes(), "no attribute 'controller'")):
+        nc.write_bytes(damaged)
+        res = _cli("plot", str(out))
+        assert res.returncode == 2, res.stderr
+        lines = res.stderr.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith(
+            f"slidingmode: error: {nc} is not a readable results file of slidingmode (") and why in lines[0], lines
+    nc.write_bytes(good)
+    assert _cli("plot", str(out)).returncode == 0

@@ -103,7 +103,6 @@ def load_run(folder):
     :class:`~slidingmode.experiment.ScenarioRun`: what ``slidingmode plot DIR`` redraws."""
     from slidingmode.experiment import ScenarioRun
     from slidingmode.scenario import load_scenario
-    from slidingmode.simulation import SimulationResult
 
     folder = Path(folder)
     for name in ("scenario.toml", "trajectories.nc"):
@@ -111,8 +110,24 @@ def load_run(folder):
             raise ScenarioError(f"{folder} is not a run folder: it has no {name}", "folder", "a run folder",
                                 str(folder))
     sc = load_scenario(folder / "scenario.toml")
+    path = folder / "trajectories.nc"
+    try:
+        return ScenarioRun(sc, _read_trajectories(path))
+    except PermissionError as exc:  # the environment, not the file
+        raise OutputError(f"reading {path} failed: {exc.strerror or exc}", str(path)) from None
+    except (OSError, ValueError, KeyError, AttributeError, IndexError, TypeError) as exc:
+        # not HDF5 (cut short, overwritten), or HDF5 without a run's variables
+        why = (str(exc).splitlines() or [""])[0] or type(exc).__name__
+        raise ScenarioError(f"{path} is not a readable results file of slidingmode ({why})", "folder",
+                            "a run folder", str(folder)) from None
+
+
+def _read_trajectories(path: Path) -> dict:
+    """The per-controller results of a ``trajectories.nc``."""
+    from slidingmode.simulation import SimulationResult
+
     xr = _xr()
-    with xr.open_dataset(folder / "trajectories.nc", engine="h5netcdf") as ds:
+    with xr.open_dataset(path, engine="h5netcdf") as ds:
         ds = ds.load()
     results = {}
     for i, cid in enumerate(ds.controller.values):
@@ -128,7 +143,7 @@ def load_run(folder):
             qd_ref=sel.qd_ref.values, qdd_ref=sel.qdd_ref.values, tau=sel.tau.values, s=sel.s.values,
             gamma_hat=sel.gamma_hat.values, gamma=sel.gamma.values, z=states("z"), xc=states("xc"),
             config={"controller": cid, "label": str(sel.label.values)})
-    return ScenarioRun(sc, results)
+    return results
 
 
 def figure_plan(run, folder: Path) -> list:
