@@ -353,3 +353,63 @@ def test_a_run_where_every_controller_diverged_leaves_the_earlier_run(tmp_path):
     assert half.stderr.strip().splitlines() == [line for line in half.stderr.strip().splitlines()
                                                 if "controller 'rnftsmc'" in line and "max_torque = 190" in line]
     assert (out / "metrics.csv").read_text().count("\nnftsmc,") == 2 and "rnftsmc" not in (out / "metrics.csv").read_text()
+
+
+def _results_folders(tmp_path: Path) -> dict[str, Path]:
+    """A folder as each command leaves it (the names that tell them, with stand-in contents)."""
+    folders = {}
+    for kind, names in (("RUN", [".slidingmode-run", "metrics.csv", "trajectories.nc"]),
+                        ("TUNE", ["study.db", "trials.csv", "best.toml"]),
+                        ("SWEEP", ["chunks/chunk_0_00000.parquet", "sweep.json", "runs.parquet", "summary.csv"]),
+                        ("STUDY", ["ranking.md", "ranking.json", "tune/a/study.db"])):
+        folder = tmp_path / kind.lower()
+        for name in names:
+            (folder / name).parent.mkdir(parents=True, exist_ok=True)
+            (folder / name).write_text(f"{kind} {name}")
+        folders[kind] = folder
+    return folders
+
+
+_TUNE = ["tune", "sun2022", "--controller", "rnftsmc", "--trials", "1", "--workers", "1"]
+_SWEEP = ["sweep", "sun2022", "--samples", "1", "--workers", "1"]
+_STUDY = ["study", "sun2022-ranking", "--trials", "1", "--samples", "2", "--workers", "1"]
+_HOLDS = {"RUN": "a run's results (.slidingmode-run)", "TUNE": "a tuning study (study.db)",
+          "SWEEP": "a Monte Carlo sweep (chunks/)", "STUDY": "a study (ranking.md)"}
+
+
+@pytest.mark.parametrize("args, other", [
+    (["run", "sun2022"], "TUNE"), (["run", "sun2022"], "SWEEP"), (["run", "sun2022"], "STUDY"),
+    (_TUNE, "RUN"), (_TUNE, "SWEEP"), (_SWEEP, "RUN"), (_SWEEP, "TUNE"), (_STUDY, "RUN"), (_STUDY, "TUNE"),
+], ids=lambda a: a[0] if isinstance(a, list) else a)
+def test_an_out_holding_another_commands_results_is_refused_before_any_work(tmp_path, args, other):
+    """A run replaces its folder (it would delete a study's database); a sweep or tuning writes
+    and resumes in its own: each refuses another command's folder, saying what it holds, and
+    leaves it as it was."""
+    folders = _results_folders(tmp_path)
+    before = {p: p.read_bytes() for p in tmp_path.rglob("*") if p.is_file()}
+    t0 = time.time()
+    res = subprocess.run([*CLI, *args, "--out", str(folders[other])], capture_output=True, text=True, timeout=120,
+                         cwd=tmp_path)
+    assert res.returncode == 2, res.stderr
+    assert res.stderr.strip().splitlines() == [f"slidingmode: error: the output folder {folders[other]} holds "
+                                               f"{_HOLDS[other]}; choose another --out"]
+    assert {p: p.read_bytes() for p in tmp_path.rglob("*") if p.is_file()} == before
+    assert time.time() - t0 < 30  # refused before any simulation
+
+
+def test_each_command_may_write_its_own_kind_of_folder():
+    """The check lets a rerun into a command's own folder through (a sweep or tuning resumes there,
+    a run replaces its own); only another command's is refused."""
+    from slidingmode.io import folder_kind
+
+    assert folder_kind([".slidingmode-run", "metrics.csv"]) == ("run", "a run's results (.slidingmode-run)")
+    assert folder_kind([".slidingmode-run", "study.db"])[0] == "tune"  # a run folder tuned into: the study wins
+    assert folder_kind(["chunks", "summary.csv"])[0] == "sweep" and folder_kind(["notes.txt"]) is None
+
+
+@pytest.mark.parametrize("command, other", [("run", "RUN"), ("tune", "TUNE"), ("sweep", "SWEEP"), ("study", "STUDY")])
+def test_check_out_lets_a_command_rewrite_its_own_folder(tmp_path, command, other):
+    from slidingmode.io import check_out
+
+    folder = _results_folders(tmp_path)[other]
+    assert check_out(folder, command) == folder

@@ -162,3 +162,10 @@ def test_a_load_time_distribution_past_the_horizon_is_refused(tmp_path):
     d["sweep"]["load_time"] = {"unifrom": [0.5, 1.5]}
     with pytest.raises(ScenarioError, match=r"\(did you mean 'uniform'\?\)"):
         scenario_from_dict(d)
+
+
+def test_a_sweep_that_cannot_reach_its_scheduler_leaves_no_folder(short, tmp_path):
+    sc = load_scenario(short)
+    with pytest.raises(ParameterError, match="cannot reach a Dask scheduler at 'tcp://127.0.0.1:9'"):
+        run_sweep(sc, 2, 0, tmp_path / "s", pool=TaskPool(scheduler="tcp://127.0.0.1:9", timeout=1), progress=False)
+    assert not (tmp_path / "s").exists()  # was: an empty s/chunks/

@@ -162,7 +162,8 @@ def test_bad_storage_is_a_clear_error(short, tmp_path):
 
     with pytest.raises(StorageError, match=r"^storage postgresql\+psycopg2://nobody@127.0.0.1:9/x: cannot connect: "
                                            r"connection to server at \"127.0.0.1\", port 9 failed: Connection refused$"):
-        run_tune(short, "ctc_pd", 1, tmp_path, storage="postgresql+psycopg2://nobody@127.0.0.1:9/x", workers=1)
+        run_tune(short, "ctc_pd", 1, tmp_path / "t", storage="postgresql+psycopg2://nobody@127.0.0.1:9/x", workers=1)
+    assert not (tmp_path / "t").exists()  # the output folder is made only once there is something to write
 
 
 def test_two_tune_processes_share_one_study_on_postgresql(tmp_path, postgres_url):

@@ -91,10 +91,31 @@ def write_text(path: str | Path, text: str) -> None:
         tmp.write_text(text, encoding="utf-8")
 
 
-def check_out(out: str | Path) -> Path:
-    """``out`` as a folder slidingmode may write (or replace): not a file, not a folder of other
-    files (:class:`~slidingmode.errors.ParameterError`: a bad argument), and in a folder this
-    process can write to (:class:`OutputError`: the environment)."""
+#: what each command leaves in its output folder, by the names that tell it (looked for in this
+#: order: a run folder that a study was later written into is a study's, not to be replaced)
+KINDS = (("tune", "a tuning study", ("study.db", "best.toml", "trials.csv")),
+         ("sweep", "a Monte Carlo sweep", ("chunks/", "sweep.json", "runs.parquet")),
+         ("study", "a study", ("ranking.md", "ranking.json", "ranking.csv")),
+         ("run", "a run's results", (MARKER,)))
+
+
+def folder_kind(entries) -> tuple[str, str] | None:
+    """``(command, "a tuning study (study.db)")``: which command's results the names ``entries``
+    of a folder are, and the file that tells; ``None`` for none of them."""
+    entries = set(entries)
+    for kind, what, names in KINDS:
+        for name in names:
+            if name.rstrip("/") in entries:
+                return kind, f"{what} ({name})"
+    return None
+
+
+def check_out(out: str | Path, command: str = "run") -> Path:
+    """``out`` as a folder the ``command`` (``run``, ``sweep``, ``tune``, ``study``) may write: not
+    a file, not another command's results (a run replaces its folder and would delete them; a
+    sweep or a study resumes in its own), for ``run`` not a folder of other files
+    (:class:`~slidingmode.errors.ParameterError`: a bad argument), and in a folder this process
+    can write to (:class:`OutputError`: the environment)."""
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise ParameterError(f"the output folder {out} is a file, not a folder", "out", "a folder", str(out))
@@ -103,7 +124,11 @@ def check_out(out: str | Path) -> Path:
             entries = [p.name for p in out.iterdir()]
         except OSError as exc:
             raise _fail(exc, "reading", out) from None
-        if entries and MARKER not in entries:
+        kind = folder_kind(entries)
+        if kind is not None and kind[0] != command:
+            raise ParameterError(f"the output folder {out} holds {kind[1]}; choose another --out", "out",
+                                 f"a new, empty or {command}'s folder", str(out))
+        if command == "run" and entries and kind is None:
             raise ParameterError(f"refusing to replace {out}: it holds files that slidingmode did not write (no "
                                  f"{MARKER}); choose a new or empty folder", "out", "a new, empty or slidingmode's "
                                  "folder", str(out))

@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from slidingmode._validate import ParameterError, integer
-from slidingmode.io import write_text
+from slidingmode.io import check_out, write_text
 from slidingmode.scenario import load_scenario
 from slidingmode.simulation import compile_missing
 from slidingmode.studies.cluster import TaskPool
@@ -121,7 +121,7 @@ def run_ranking(out: str | Path, trials: int = 24, samples: int = 12, seed: int 
     for c in conditions:
         if c not in CONDITIONS:
             raise ParameterError(f"conditions: unknown condition {c!r}; known: {', '.join(CONDITIONS)}")
-    out = Path(out)
+    out = check_out(out, "study")  # not a run's, a sweep's or a tuning's folder (a study's own resumes)
     sc = load_scenario("sun2022") if scenario is None else scenario
     for cid in PAPER:
         sc.controller(cid)  # a clear error if one is missing

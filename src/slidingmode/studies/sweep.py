@@ -47,7 +47,7 @@ import numpy as np
 
 from slidingmode import metrics as mt
 from slidingmode._validate import ParameterError, integer
-from slidingmode.io import atomic_path, write_text
+from slidingmode.io import atomic_path, check_out, write_text
 from slidingmode.sampling import KNOBS, Distribution, check_load_time, parse_sweep  # noqa: F401  (re-exported)
 from slidingmode.simulation import Job, SimulationDivergedError, compile_missing
 from slidingmode.simulation.batch import shared_loops
@@ -209,10 +209,9 @@ def run_sweep(sc, samples: int, seed: int, out: str | Path, workers: int | None 
         raise ParameterError(f"scenario {sc.name!r} has no [sweep] table of distributions")
     samples, chunk, seed = integer("samples", samples, 1), integer("chunk", chunk, 1), integer("seed", seed)
     check_load_time(sc.sweep, sc.horizon)
+    out = check_out(out, "sweep")  # before any work: not a run's or a study's folder (a sweep's resumes)
     pool = pool or TaskPool(workers, scheduler)  # a pool passed in (a study's) overrides workers/scheduler
-    out = Path(out)
-    cdir = out / "chunks"
-    cdir.mkdir(parents=True, exist_ok=True)
+    cdir = out / "chunks"  # made by the first chunk saved: a sweep that fails before leaves nothing
     fp = _fingerprint(sc, seed, chunk)
     settings = (sc.after, sc.metrics.convergence_tol, sc.metrics.reaching_tol)
     ids = [s.id for s in sc.controllers]

@@ -43,8 +43,8 @@ import numpy as np
 
 from slidingmode import metrics as mt
 from slidingmode._validate import ParameterError, integer
-from slidingmode.errors import StorageError
-from slidingmode.io import write_text
+from slidingmode.errors import OutputError, StorageError
+from slidingmode.io import check_out, write_text
 from slidingmode.sampling import check_load_time
 from slidingmode.simulation import SimulationDivergedError, compile_missing
 from slidingmode.studies.cluster import TaskPool
@@ -292,9 +292,13 @@ def run_tune(sc, cid: str, trials: int, out: str | Path, storage: str | None = N
     w = tuning_weights(sc)
     samples = integer("samples", int(w.get("samples", 0)) if samples is None else samples)
     setup_jobs = objective_jobs(sc, cid, spec.controller.table(), samples, seed)  # checks the setup before any work
+    out = check_out(out, "tune")  # not a run's or a sweep's folder (a study's own resumes)
     pool = pool or TaskPool(workers, scheduler)  # a pool passed in (a study's) overrides workers/scheduler
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    if storage is None:  # the default SQLite file lives in out; with a URL, out is made when its files are written
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise OutputError(f"creating {out} failed: {exc.strerror or exc}", str(out)) from None
     storage = storage or f"sqlite:///{(out / 'study.db').resolve()}"
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     name = f"{sc.name}-{cid}"
