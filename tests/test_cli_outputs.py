@@ -213,3 +213,29 @@ def test_plot_of_a_damaged_trajectories_file_is_one_line_naming_it(tmp_path):
             f"slidingmode: error: {nc} is not a readable results file of slidingmode (") and why in lines[0], lines
     nc.write_bytes(good)
     assert _cli("plot", str(out)).returncode == 0
+
+
+def test_plot_of_a_run_with_a_users_law_imports_it_from_the_scenarios_folder(tmp_path):
+    """The run folder's scenario.toml names the user's module (``super_twisting:...``); plot finds
+    it where the scenario was loaded from, not beside the run folder (nor in the cwd)."""
+    import shutil
+    from pathlib import Path
+
+    examples = Path(__file__).resolve().parents[1] / "examples"
+    src = tmp_path / "mine"
+    src.mkdir()
+    shutil.copy(examples / "super_twisting.py", src / "super_twisting.py")
+    text = (examples / "sta_sun2022.toml").read_text()
+    short = text.replace("horizon = 20.0 ", "horizon = 0.05 ").replace("time = 10.0", "time = 0.02").replace(
+        "after = 10.0", "after = 0.02")
+    assert "horizon = 0.05 " in short
+    (src / "sta.toml").write_text(short)
+    out = tmp_path / "runs" / "sta"
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    res = _cli("run", str(src / "sta.toml"), "--out", str(out), "--no-figures", "-q", cwd=elsewhere)
+    assert res.returncode == 0, res.stderr
+    res = _cli("plot", str(out), cwd=elsewhere)
+    assert res.returncode == 0, res.stderr
+    assert (out / "fig2.png").is_file() and (out / "fig2.pdf").is_file()
+    assert (out / "scenario.toml").read_text().splitlines()[0] == f'# scenario folder: "{src}"'

@@ -17,8 +17,8 @@ from pathlib import Path
 from slidingmode import metrics as mt
 from slidingmode.errors import SimulationDivergedError
 from slidingmode.io import write_text
-from slidingmode.results import drawn_paths, figure_plan, write_html, write_trajectories
-from slidingmode.scenario import Scenario, dump_toml, scenario_to_dict
+from slidingmode.results import drawn_paths, figure_plan, scenario_file_text, write_html, write_trajectories
+from slidingmode.scenario import Scenario, scenario_to_dict
 from slidingmode.simulation import Job, SimulationResult, simulate_many
 
 
@@ -208,7 +208,7 @@ def write_outputs(run: ScenarioRun, out: str | Path, figures: bool = True, comma
             write_text(paths["table1"], _csv(table1_rows(run), ["controller", "label", "joint", "iae", "itae",
                                                                 "paper_iae", "paper_itae"]))
             write_text(paths["metrics"], _csv(metrics_rows(run), ["controller", "joint", *mt.PER_JOINT, *mt.SCALAR]))
-            text["scenario"] = dump_toml(run.scenario)
+            text["scenario"] = scenario_file_text(run.scenario)  # with its folder: plot imports its modules from there
             write_text(paths["scenario"], text["scenario"])
             if run.results:
                 write_trajectories(run, paths["trajectories"])
