@@ -292,3 +292,15 @@ def test_rnftsmc_with_any_switching_function_gets_a_report_that_says_what_does_n
         assert "### Reaching time, eq (14), nominal case" in report  # eq (14) is for sign: always computed
         na = "Not applicable: eqs (35) and (45) are for the robust sat of eq (26); rnftsmc uses"
         assert (na in report) == (chosen != "robust_sat"), (chosen, report)
+
+
+def test_a_reaching_time_bound_is_judged_within_the_log_resolution():
+    """The measured reaching time is the first logged time after which ||S|| stays small: the true
+    one lies up to one log interval before it. With a coarse log (0.1 s) a bound of 0.05 s against
+    a measured 0.1 s was reported as 'does not hold'."""
+    from slidingmode.report import _reaching_verdict
+
+    assert _reaching_verdict(0.1, 0.05, 0.1) == "cannot be decided at the log resolution of 100 ms"
+    assert _reaching_verdict(0.1, 0.1, 0.1) == "holds"
+    assert _reaching_verdict(0.3, 0.15, 0.1) == "does not hold"
+    assert _reaching_verdict(0.0101, 0.01, 0.001) == "cannot be decided at the log resolution of 1 ms"

@@ -33,6 +33,16 @@ class Claim:
         return "cannot be checked on this run" if self.holds is None else ("holds" if self.holds else "does not hold")
 
 
+def _reaching_verdict(t_sim: float, bound: float, resolution: float) -> str:
+    """Whether a reaching time measured on the log (the first logged time after which ||S|| stays
+    small: the true one lies within one log interval before it) is within ``bound``."""
+    if t_sim <= bound:
+        return "holds"
+    if t_sim - resolution > bound:
+        return "does not hold"
+    return f"cannot be decided at the log resolution of {resolution * 1e3:g} ms"
+
+
 def _v(x) -> str:
     x = np.atleast_1d(np.asarray(x, dtype=float))
     return " / ".join(f"{v:.4g}" for v in x)
@@ -154,10 +164,10 @@ def theory_section(sc, results: dict, truns: dict, base_id: str = "rnftsmc") -> 
                 f"{sc.options.log_interval * 1e3:g} ms): **{rb['simulated']:.4g} s**.",
                 f"- with |edot| frozen at its initial value (rho1 = {rb['rho1_frozen']:.4g}, rho2 = "
                 f"{rb['rho2_frozen']:.4g}): bound {rb['bound_edot_frozen']:.4g} s -- "
-                f"**{'holds' if rb['holds_frozen'] else 'does not hold'}**;",
+                f"**{_reaching_verdict(rb['simulated'], rb['bound_edot_frozen'], sc.options.log_interval)}**;",
                 f"- with the smallest |edot_i| the run passes through before reaching "
                 f"({_v(rb['min_abs_edot_before_reaching'])}): bound {rb['bound_along_run']:.4g} s -- "
-                f"**{'holds' if rb['simulated'] <= rb['bound_along_run'] else 'does not hold'}**.",
+                f"**{_reaching_verdict(rb['simulated'], rb['bound_along_run'], sc.options.log_interval)}**.",
                 "The bound depends on |edot|^(beta-1), which vanishes wherever edot_i crosses zero; it is a bound only "
                 "for the smallest |edot| along the trajectory, which the paper does not give and which makes it "
                 "infinite (not computable) on any trajectory through edot_i = 0.", ""]
