@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing
 import os
 import signal
 import sys
 
 START_METHODS = ("fork", "spawn", "forkserver")
+_HELD = (signal.SIGINT, signal.SIGTERM)  # blocked while workers start, until each set its handlers
 
 
 def start_method() -> str:
@@ -48,8 +50,57 @@ def worker_signals() -> None:
     temporary file is left) and nothing is printed. A forked worker would otherwise inherit the
     command line's own SIGTERM handler and print its traceback. The ``SystemExit`` is not lost
     to a callback whose exceptions Python ignores (:mod:`slidingmode._signals`)."""
+    from slidingmode._signals import guard_process  # imported first: not between the handler and its guard
+
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, _exit_143)
-    from slidingmode._signals import guard_process
-
     guard_process((signal.SIGTERM,))  # a SystemExit that lands in a callback (an import lock's) is not lost
+    if hasattr(signal, "pthread_sigmask"):
+        # started inside starting_workers(): a SIGTERM that came meanwhile is delivered now, to
+        # the handler above (a SIGINT is dropped: ignored)
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, _HELD)
+
+
+@contextlib.contextmanager
+def starting_workers():
+    """Start worker processes (whose first step is :func:`worker_signals`) inside this block.
+    Ctrl-C and SIGTERM are blocked in this thread while it lasts, and so in each worker it
+    starts until the worker has set its handlers; in the main thread, their Python handlers are
+    held meanwhile too (the signals reach this process through any of its threads, such as a
+    BLAS library's) and an interrupt that came is raised as the block ends, once the pools
+    exist and can be stopped, not halfway through a pool's start.
+
+    Without it, a Ctrl-C while the figures' pools started stopped them at once, and the SIGTERM
+    that stops a worker could reach one forked a moment before, not yet running Python code,
+    whose interpreter then forgot it (CPython drops the signals pending at a fork): the worker
+    lived on, waiting on the pool's queue lock that the stopping parent holds, and the parent
+    waited for it for ever. Blocked, the signal stays pending in the kernel until the worker's
+    handler is in place; one that comes before then ends the worker quietly, as at any other
+    time, not through the parent's handlers that a forked worker inherits."""
+    if not hasattr(signal, "pthread_sigmask"):  # pragma: no cover - Windows
+        yield
+        return
+    import threading
+
+    held: list[int] = []
+
+    def hold(signum, frame):
+        held.append(signum)
+
+    handlers = {}
+    before = signal.pthread_sigmask(signal.SIG_BLOCK, ())  # the mask as it is (nothing changed)
+    try:
+        signal.pthread_sigmask(signal.SIG_BLOCK, _HELD)
+        if threading.current_thread() is threading.main_thread():
+            for sig in _HELD:
+                handler = signal.getsignal(sig)
+                if callable(handler):
+                    handlers[sig] = handler  # first: restored below even if interrupted here
+                    signal.signal(sig, hold)
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, before)
+        for sig, handler in handlers.items():
+            signal.signal(sig, handler)
+        for sig in dict.fromkeys(held):
+            signal.raise_signal(sig)  # its own handler, now (a KeyboardInterrupt raised here)

@@ -29,7 +29,7 @@ from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, replace
 
 from slidingmode._validate import integer
-from slidingmode._workers import start_method, task, worker_signals
+from slidingmode._workers import start_method, starting_workers, task, worker_signals
 from slidingmode.errors import ParameterError, SimulationDivergedError
 from slidingmode.simulation.compose import Loop, forget, is_cached, loop_source
 from slidingmode.simulation.simulate import SimOptions, own_loop, simulate
@@ -188,7 +188,9 @@ def compile_missing(jobs: Sequence[Job], workers: int | None = None, loops: str 
     if len(missing) > 1 and workers > 1:
         ex = pool(min(workers, len(missing)))
         try:
-            for f in [ex.submit(task, _compile_one, job, loop) for job, loop in missing]:
+            with starting_workers():  # the workers start at the first submit
+                futures = [ex.submit(task, _compile_one, job, loop) for job, loop in missing]
+            for f in futures:
                 f.result()
         except BaseException:
             shutdown(ex)
@@ -231,7 +233,9 @@ def simulate_many(jobs: Sequence[Job], *, workers: int | None = None, reduce: Ca
         chunks = [items[i:i + size] for i in range(0, len(items), size)]
         ex = pool(workers)
         try:
-            outs = [o for f in [ex.submit(task, _run_chunk, c) for c in chunks] for o in f.result()]
+            with starting_workers():  # the workers start at the first submit
+                futures = [ex.submit(task, _run_chunk, c) for c in chunks]
+            outs = [o for f in futures for o in f.result()]
         except BaseException:
             shutdown(ex)
             raise
