@@ -192,3 +192,37 @@ def guard_process(signals=(signal.SIGTERM,)) -> None:
         guard = _Guard(signals)
         if guard.original:
             guard.install()
+
+
+@contextlib.contextmanager
+def held(signals=(signal.SIGINT, signal.SIGTERM)) -> Iterator[None]:
+    """A block that an interrupt does not cut short: ``signals`` are blocked in this thread
+    (and so in the processes it starts, until they unblock them) and, in the main thread,
+    their Python handlers are replaced by one that notes the signal (it may reach the process
+    through any thread); each signal that came is raised again as the block ends, to its own
+    handler. For short steps only: a swap of folders, the start of worker processes."""
+    if not hasattr(signal, "pthread_sigmask"):  # pragma: no cover - Windows
+        yield
+        return
+    came: list[int] = []
+
+    def note(signum, frame):
+        came.append(signum)
+
+    handlers = {}
+    before = signal.pthread_sigmask(signal.SIG_BLOCK, ())  # the mask as it is (nothing changed)
+    try:
+        signal.pthread_sigmask(signal.SIG_BLOCK, signals)
+        if threading.current_thread() is threading.main_thread():
+            for sig in signals:
+                handler = signal.getsignal(sig)
+                if callable(handler):
+                    handlers[sig] = handler  # first: restored below even if interrupted here
+                    signal.signal(sig, note)
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, before)
+        for sig, handler in handlers.items():
+            signal.signal(sig, handler)
+        for sig in dict.fromkeys(came):
+            signal.raise_signal(sig)  # to its own handler, now (a KeyboardInterrupt is raised here)

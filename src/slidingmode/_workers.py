@@ -77,30 +77,7 @@ def starting_workers():
     waited for it for ever. Blocked, the signal stays pending in the kernel until the worker's
     handler is in place; one that comes before then ends the worker quietly, as at any other
     time, not through the parent's handlers that a forked worker inherits."""
-    if not hasattr(signal, "pthread_sigmask"):  # pragma: no cover - Windows
+    from slidingmode._signals import held
+
+    with held(_HELD):
         yield
-        return
-    import threading
-
-    held: list[int] = []
-
-    def hold(signum, frame):
-        held.append(signum)
-
-    handlers = {}
-    before = signal.pthread_sigmask(signal.SIG_BLOCK, ())  # the mask as it is (nothing changed)
-    try:
-        signal.pthread_sigmask(signal.SIG_BLOCK, _HELD)
-        if threading.current_thread() is threading.main_thread():
-            for sig in _HELD:
-                handler = signal.getsignal(sig)
-                if callable(handler):
-                    handlers[sig] = handler  # first: restored below even if interrupted here
-                    signal.signal(sig, hold)
-        yield
-    finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, before)
-        for sig, handler in handlers.items():
-            signal.signal(sig, handler)
-        for sig in dict.fromkeys(held):
-            signal.raise_signal(sig)  # its own handler, now (a KeyboardInterrupt raised here)

@@ -24,6 +24,7 @@ import tempfile
 import uuid
 from pathlib import Path
 
+from slidingmode._signals import held
 from slidingmode.errors import OutputError, ParameterError
 
 MARKER = ".slidingmode-run"  # in every folder slidingmode writes: what makes it safe to replace
@@ -160,14 +161,21 @@ def staged(out: str | Path):
         raise _fail(exc, "creating a folder beside", out) from None
     try:
         yield tmp
-        (tmp / MARKER).write_text("written by slidingmode; this folder may be replaced by the next run into it\n")
-        if target.exists():
-            old = target.parent / f".{target.name}.old-{uuid.uuid4().hex[:8]}"
-            os.replace(target, old)
-            os.replace(tmp, target)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.replace(tmp, target)
+        # an interrupt during the swap is raised once it is done: between the two renames it
+        # left no run at all in ``out`` (the earlier one set aside as .NAME.old-*, left behind)
+        with held():
+            (tmp / MARKER).write_text("written by slidingmode; this folder may be replaced by the next run into it\n")
+            if target.exists():
+                old = target.parent / f".{target.name}.old-{uuid.uuid4().hex[:8]}"
+                os.replace(target, old)
+                try:
+                    os.replace(tmp, target)
+                except BaseException:
+                    os.replace(old, target)  # the earlier run back in its place
+                    raise
+                shutil.rmtree(old, ignore_errors=True)
+            else:
+                os.replace(tmp, target)
     except BaseException as exc:
         shutil.rmtree(tmp, ignore_errors=True)
         if isinstance(exc, OSError) and not isinstance(exc, OutputError):

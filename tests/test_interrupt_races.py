@@ -1,7 +1,11 @@
-"""A signal that comes while worker processes start is not lost (a figure pool stopped by a
-Ctrl-C hung for ever, about one run in ten): workers are started inside
-``starting_workers()``, which keeps Ctrl-C and SIGTERM blocked in the starting thread and in
-every worker it starts until the worker has set its own handlers (``worker_signals``)."""
+"""Interrupts at the narrow moments where one did harm, made to come there.
+
+- A signal that comes while worker processes start is not lost (a figure pool stopped by a
+  Ctrl-C hung for ever, about one run in ten): workers are started inside
+  ``starting_workers()``, which keeps Ctrl-C and SIGTERM blocked in the starting thread and in
+  every worker it starts until the worker has set its own handlers (``worker_signals``).
+- A Ctrl-C while an output folder is swapped in is raised once the swap is done (it left no
+  run in ``--out`` and the earlier one aside as ``.NAME.old-*``)."""
 
 import os
 import signal
@@ -132,3 +136,25 @@ def test_pools_stopped_as_they_start_do_not_hang():
     assert p.returncode == 0, p.stderr
     assert p.stdout.splitlines() == ["stopped 400 pools"], p.stdout + p.stderr
     assert p.stderr == "", p.stderr
+
+
+def test_an_interrupt_during_the_swap_of_the_output_folder_is_raised_once_it_is_done(tmp_path, monkeypatch):
+    from slidingmode import io as sio
+
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / sio.MARKER).write_text("")
+    (out / "table1.csv").write_text("the earlier run\n")
+    replace = os.replace
+
+    def set_aside_then_interrupt(src, dst):
+        replace(src, dst)
+        if ".old-" in str(dst):  # the earlier run was just set aside: Ctrl-C now
+            signal.raise_signal(signal.SIGINT)
+
+    monkeypatch.setattr(sio.os, "replace", set_aside_then_interrupt)
+    with pytest.raises(KeyboardInterrupt), sio.staged(out) as tmp:
+        (tmp / "table1.csv").write_text("the new run\n")
+    monkeypatch.undo()
+    assert (out / "table1.csv").read_text() == "the new run\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]  # no .out.*.tmp, no .out.old-*
