@@ -173,6 +173,10 @@ def format_table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+class _Stopped(Exception):
+    """The tables' thread was told to stop (the figures failed or were interrupted)."""
+
+
 def _join(thread: threading.Thread) -> None:
     """Wait for ``thread``; an interrupt (Ctrl-C, or the CLI's SIGTERM) meanwhile is raised once
     it has finished."""
@@ -201,20 +205,30 @@ def write_outputs(run: ScenarioRun, out: str | Path, figures: bool = True, comma
     with staged(out) as tmp:
         paths = {k: tmp / v for k, v in names.items()}
         text = {}
+        stop = threading.Event()  # set on an interrupt or an error: the tables' thread stops at its next step
+
+        def step() -> None:
+            if stop.is_set():
+                raise _Stopped()
 
         def tables() -> None:
             from slidingmode.report import render
 
             write_text(paths["table1"], _csv(table1_rows(run), ["controller", "label", "joint", "iae", "itae",
                                                                 "paper_iae", "paper_itae"]))
+            step()
             write_text(paths["metrics"], _csv(metrics_rows(run), ["controller", "joint", *mt.PER_JOINT, *mt.SCALAR]))
+            step()
             text["scenario"] = scenario_file_text(run.scenario)  # with its folder: plot imports its modules from there
             write_text(paths["scenario"], text["scenario"])
+            step()
             if run.results:
-                write_trajectories(run, paths["trajectories"])
+                write_trajectories(run, paths["trajectories"], step)
             else:
                 del paths["trajectories"]
+            step()
             text["report"] = render(run, run.theory, command)
+            step()
             write_text(paths["report"], text["report"])
 
         drawn: list[dict] = [{}]
@@ -235,12 +249,16 @@ def write_outputs(run: ScenarioRun, out: str | Path, figures: bool = True, comma
                     failed.append(exc)
 
             writer = threading.Thread(target=tables_thread, name="slidingmode-tables")
-            writer.start()
             try:
-                drawn = figure_sets(run, figure_plan(run, tmp), workers=workers or default_workers())
+                # the thread starts once the figures' workers are forked, not while they are
+                drawn = figure_sets(run, figure_plan(run, tmp), workers=workers or default_workers(),
+                                    started=writer.start)
+            except BaseException:
+                stop.set()  # the step under way ends, then the thread
+                raise
             finally:
                 _join(writer)  # even on an interrupt: the folder is cleaned up only once it is done
-            if failed:
+            if failed and not isinstance(failed[0], _Stopped):
                 raise failed[0]
             paths.update(drawn_paths(drawn))
         write_html(paths["html"], run, text["report"], text["scenario"], command, drawn[0])

@@ -29,7 +29,7 @@ import io
 import math
 import multiprocessing
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -1027,7 +1027,8 @@ def _draw(items: list[tuple[Path, Plan, tuple[str, ...]]], canvases: dict | None
     return written
 
 
-def figure_sets(run, sets, workers: int = 1, keys: Sequence[str] | None = None) -> list[dict[str, Path]]:
+def figure_sets(run, sets, workers: int = 1, keys: Sequence[str] | None = None,
+                started: Callable[[], None] | None = None) -> list[dict[str, Path]]:
     """Write the figures ``keys`` (default: all of :data:`FIGURES`) once per
     ``(out, controllers, formats)`` in ``sets`` as ``out/<key>.<ext>``, with ``workers``
     processes (:func:`pool_start_method`). Fig 8 is written for a set whose controllers include
@@ -1038,8 +1039,12 @@ def figure_sets(run, sets, workers: int = 1, keys: Sequence[str] | None = None) 
     that the last one finishes first (:func:`_deal`): each worker, a single-process pool of its
     own, draws its groups on one canvas per structure. This process makes the plans (decimated
     data, a few hundred KB per figure) one by one and hands each to its worker at once, so the
-    workers draw while it plans the next. An error or an interrupt here waits for the figures
-    under way, so no partial file is left. Returns the paths written, one dict per set."""
+    workers draw while it plans the next. An error or an interrupt here stops the workers at
+    once; each removes the file it was writing before it exits, so no partial file is left.
+    ``started()`` is called once the workers have started (at once if there are none): a
+    thread of the caller's started there does not run while a worker is forked (a lock it
+    holds, HDF5's or an import's, would stay held in the worker for ever). Returns the paths
+    written, one dict per set."""
     sets = [(Path(out), controllers, tuple(formats)) for out, controllers, formats in sets]
     keys = list(FIGURES if keys is None else keys)
     items: list[tuple[int, str, list[str]]] = []
@@ -1076,16 +1081,19 @@ def figure_sets(run, sets, workers: int = 1, keys: Sequence[str] | None = None) 
         with contextlib.ExitStack() as stack:
             with starting_workers():  # an interrupt meanwhile: raised once every pool can be stopped
                 pools = [stack.enter_context(ctx.Pool(1, initializer=worker_signals)) for _ in dealt]
+            if started is not None:
+                started()
             pending = []
-            try:
-                for w, k in order:
-                    pending.append(([k], pools[w].apply_async(_draw, (planned([k]),))))
-            finally:
-                for _, r in pending:  # leaving a pool terminates its worker, mid-write if still drawing
-                    r.wait()
+            for w, k in order:
+                pending.append(([k], pools[w].apply_async(_draw, (planned([k]),))))
+            # an interrupt or an error (here or while waiting) leaves the pools at once: their
+            # workers are stopped (SIGTERM), a figure being written is removed by its worker
+            # (atomic_path) before it exits, and the pools wait for that
             for task, r in pending:
                 collect(task, r.get())
     else:
+        if started is not None:
+            started()
         canvases: dict[tuple, Canvas] = {}
         for task in tasks:
             collect(task, _draw(planned(task), canvases))

@@ -84,11 +84,14 @@ def run_dataset(run):
                       attrs={"title": f"slidingmode trajectories, scenario {run.scenario.name}", "Conventions": "CF-1.8"})
 
 
-def write_trajectories(run, path: Path) -> None:
-    """``trajectories.nc``: :func:`run_dataset` as compressed NetCDF4, written atomically."""
+def write_trajectories(run, path: Path, step=None) -> None:
+    """``trajectories.nc``: :func:`run_dataset` as compressed NetCDF4, written atomically.
+    ``step()``, if given, is called between the steps (it raises to stop the writing)."""
     from slidingmode.io import atomic_path
 
-    ds = run_dataset(run)
+    ds = run_dataset(run)  # the first call imports xarray: a second or more on a busy machine
+    if step is not None:
+        step()
     enc = {k: dict(_ENCODING) for k in ds.data_vars}
     # encoded in memory, then written by Python: HDF5 writing straight to a disk that fills up can
     # crash the process (a segmentation fault seen on a full tmpfs) instead of raising
