@@ -1,6 +1,6 @@
-"""``python -m slidingmode``: the ``slidingmode`` command."""
+"""``python -m slidingmode``: the ``slidingmode`` command (the console script's entry)."""
 
-from slidingmode.cli import entry
+from _slidingmode import entry
 
 if __name__ == "__main__":
     entry()

@@ -360,21 +360,34 @@ def _on_sigterm(signum, frame):
     raise Terminated()
 
 
+def _early(handler) -> bool:
+    """Whether ``handler`` is the console script's (``_slidingmode``), which ends the command
+    at once while it loads."""
+    return getattr(handler, "slidingmode_early", False)
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    args = parser().parse_args(argv)
-    debug = args.debug or os.environ.get("SLIDINGMODE_DEBUG") == "1"
-    from slidingmode.feedback import Feedback
-
-    fb = Feedback(False if args.quiet else None)
-    previous = None
     import threading
 
-    if threading.current_thread() is threading.main_thread():
-        previous = signal.signal(signal.SIGTERM, _on_sigterm)
     from slidingmode._signals import guarded_signals
 
+    previous = {}
+    debug = os.environ.get("SLIDINGMODE_DEBUG") == "1"
     try:
+        # inside the try: an interrupt from here on is one line, like any other
+        if threading.current_thread() is threading.main_thread():
+            sigint = signal.getsignal(signal.SIGINT)
+            previous[signal.SIGTERM] = signal.getsignal(signal.SIGTERM)  # first: put back even if interrupted here
+            signal.signal(signal.SIGTERM, _on_sigterm)
+            if _early(sigint):  # Ctrl-C raises KeyboardInterrupt again, so that cleanup runs
+                previous[signal.SIGINT] = sigint
+                signal.signal(signal.SIGINT, signal.default_int_handler)
+        args = parser().parse_args(argv)
+        debug = debug or args.debug
+        from slidingmode.feedback import Feedback
+
+        fb = Feedback(False if args.quiet else None)
         # the interrupts' exceptions reach the clauses below even when the signal comes while
         # Python runs a callback that ignores exceptions (a gc or weakref callback, a __del__)
         with guarded_signals():
@@ -406,8 +419,8 @@ def main(argv: list[str] | None = None) -> int:
               file=sys.stderr)
         return 1
     finally:
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
 
 
 # commands that hold no connection or pool at exit (unlike tune and study): they may skip the
