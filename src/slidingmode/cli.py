@@ -432,8 +432,27 @@ def entry() -> None:
     """The ``slidingmode`` console script."""
     code = main()
     if sys.argv[1:2] and sys.argv[1] in _FREEZE_AT_EXIT:
+        if code in (130, 143):
+            _exit_now(code)
         gc.freeze()
     sys.exit(code)
+
+
+def _exit_now(code: int) -> None:
+    """After an interrupt, once ``main`` has cleaned up: exit without the interpreter's
+    finalization, where a thread stopped halfway (the tables' thread, in an import) and objects
+    freed in any order (h5py's, a segmentation fault seen once) could hold up or crash the exit;
+    unless a worker process is still there for multiprocessing's exit handler to end."""
+    import multiprocessing
+
+    if multiprocessing.active_children():
+        return
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):
+            pass
+    os._exit(code)
 
 
 if __name__ == "__main__":

@@ -6,6 +6,7 @@ resolved scenario, trajectories, figures) from the results alone, without re-run
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import math
@@ -180,12 +181,21 @@ class _Stopped(Exception):
 def _join(thread: threading.Thread) -> None:
     """Wait for ``thread``; an interrupt (Ctrl-C, or the CLI's SIGTERM) meanwhile is raised once
     it has finished."""
+    _wait(thread.join, thread.is_alive)
+
+
+def _wait(wait, pending=None) -> None:
+    """Call ``wait()`` until it returns (and ``pending()``, if given, is false); an interrupt
+    meanwhile is raised once it has."""
     interrupted = None
-    while thread.is_alive():
+    while True:
         try:
-            thread.join()
+            wait()
         except BaseException as exc:  # noqa: BLE001  (raised again below)
             interrupted = exc
+            continue
+        if pending is None or not pending():
+            break
     if interrupted is not None:
         raise interrupted
 
@@ -205,31 +215,39 @@ def write_outputs(run: ScenarioRun, out: str | Path, figures: bool = True, comma
     with staged(out) as tmp:
         paths = {k: tmp / v for k, v in names.items()}
         text = {}
-        stop = threading.Event()  # set on an interrupt or an error: the tables' thread stops at its next step
+        # the tables' thread writes into the folder only holding ``writing`` and not once
+        # ``stopped`` (an interrupt or an error): the folder is then left to be cleaned up as soon
+        # as a write under way is done, not when the thread's step under way (an import of
+        # xarray, pandas and dask: seconds on a busy machine) is
+        stopped = threading.Event()
+        writing = threading.Lock()
 
-        def step() -> None:
-            if stop.is_set():
-                raise _Stopped()
+        @contextlib.contextmanager
+        def write():
+            with writing:
+                if stopped.is_set():
+                    raise _Stopped()
+                yield
 
         def tables() -> None:
             from slidingmode.report import render
 
-            write_text(paths["table1"], _csv(table1_rows(run), ["controller", "label", "joint", "iae", "itae",
-                                                                "paper_iae", "paper_itae"]))
-            step()
-            write_text(paths["metrics"], _csv(metrics_rows(run), ["controller", "joint", *mt.PER_JOINT, *mt.SCALAR]))
-            step()
+            with write():
+                write_text(paths["table1"], _csv(table1_rows(run), ["controller", "label", "joint", "iae", "itae",
+                                                                    "paper_iae", "paper_itae"]))
+            with write():
+                write_text(paths["metrics"], _csv(metrics_rows(run),
+                                                  ["controller", "joint", *mt.PER_JOINT, *mt.SCALAR]))
             text["scenario"] = scenario_file_text(run.scenario)  # with its folder: plot imports its modules from there
-            write_text(paths["scenario"], text["scenario"])
-            step()
+            with write():
+                write_text(paths["scenario"], text["scenario"])
             if run.results:
-                write_trajectories(run, paths["trajectories"], step)
+                write_trajectories(run, paths["trajectories"], write)
             else:
                 del paths["trajectories"]
-            step()
             text["report"] = render(run, run.theory, command)
-            step()
-            write_text(paths["report"], text["report"])
+            with write():
+                write_text(paths["report"], text["report"])
 
         drawn: list[dict] = [{}]
         if not figures or not run.results:
@@ -248,16 +266,18 @@ def write_outputs(run: ScenarioRun, out: str | Path, figures: bool = True, comma
                 except BaseException as exc:  # noqa: BLE001  (re-raised below, in this thread)
                     failed.append(exc)
 
-            writer = threading.Thread(target=tables_thread, name="slidingmode-tables")
+            # a daemon: once stopped, the step it is in does not delay the exit
+            writer = threading.Thread(target=tables_thread, name="slidingmode-tables", daemon=True)
             try:
                 # the thread starts once the figures' workers are forked, not while they are
                 drawn = figure_sets(run, figure_plan(run, tmp), workers=workers or default_workers(),
                                     started=writer.start)
             except BaseException:
-                stop.set()  # the step under way ends, then the thread
+                stopped.set()
+                _wait(writing.acquire)  # a write under way ends; none starts after it (stopped)
+                writing.release()
                 raise
-            finally:
-                _join(writer)  # even on an interrupt: the folder is cleaned up only once it is done
+            _join(writer)
             if failed and not isinstance(failed[0], _Stopped):
                 raise failed[0]
             paths.update(drawn_paths(drawn))

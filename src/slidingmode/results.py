@@ -8,6 +8,7 @@ folder read back (``slidingmode plot DIR`` redraws its figures from its files).
 
 from __future__ import annotations
 
+import contextlib
 import io
 from pathlib import Path
 
@@ -84,20 +85,18 @@ def run_dataset(run):
                       attrs={"title": f"slidingmode trajectories, scenario {run.scenario.name}", "Conventions": "CF-1.8"})
 
 
-def write_trajectories(run, path: Path, step=None) -> None:
+def write_trajectories(run, path: Path, write=None) -> None:
     """``trajectories.nc``: :func:`run_dataset` as compressed NetCDF4, written atomically.
-    ``step()``, if given, is called between the steps (it raises to stop the writing)."""
+    ``write()``, if given, is a context manager entered around the writing of the file."""
     from slidingmode.io import atomic_path
 
     ds = run_dataset(run)  # the first call imports xarray: a second or more on a busy machine
-    if step is not None:
-        step()
     enc = {k: dict(_ENCODING) for k in ds.data_vars}
     # encoded in memory, then written by Python: HDF5 writing straight to a disk that fills up can
     # crash the process (a segmentation fault seen on a full tmpfs) instead of raising
     buf = io.BytesIO()
     ds.to_netcdf(buf, engine="h5netcdf", encoding=enc)
-    with atomic_path(path) as tmp:
+    with write() if write is not None else contextlib.nullcontext(), atomic_path(path) as tmp:
         Path(tmp).write_bytes(buf.getbuffer())
 
 
