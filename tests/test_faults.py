@@ -122,6 +122,50 @@ def test_a_signal_while_the_figures_draw_is_one_line(warm, tmp_path, sig, code, 
         assert (out / "fig2.png").exists()
 
 
+def _group(pgid: int) -> list[str]:
+    """The processes left in a process group (a stray worker of the run)."""
+    return subprocess.run(["pgrep", "-g", str(pgid)], capture_output=True, text=True).stdout.split()
+
+
+def test_ctrl_c_at_any_moment_of_a_run_with_figures_into_an_earlier_run(warm, tmp_path):
+    """Ctrl-C (to the whole process group, as a terminal and ``timeout`` send it) at moments
+    spread over a run with figures into an earlier run's folder: loading, running, starting the
+    figures' pools, drawing, writing, swapping the folder in. It hung about one time in ten (a
+    worker that lost its pool's SIGTERM), took 2-3 s (waiting for every figure queued and for
+    the tables' thread), and left .out.*.tmp or .out.old-* behind. Each must end within 2 s of
+    the signal with exit 130 and one line, no process of the run left, and ``out`` holding a
+    complete run (the earlier one, or the new one if the signal came as it was swapped in)."""
+    out = tmp_path / "out"
+    scenario = _scenario(tmp_path, 0.05)
+    cmd = [sys.executable, "-m", "slidingmode", "run", str(scenario), *_only(IDS[0]), "--out", str(out)]
+    t0 = time.monotonic()
+    first = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    took = time.monotonic() - t0
+    assert first.returncode == 0, first.stderr
+    files = sorted(p.name for p in out.iterdir())
+    for i in range(12):
+        delay = took * (0.15 + 0.8 * i / 11)
+        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+        time.sleep(delay)
+        os.killpg(proc.pid, signal.SIGINT)
+        t = time.monotonic()
+        try:
+            _, err = proc.communicate(timeout=30)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.communicate()
+            pytest.fail(f"Ctrl-C at {delay:.2f} s: still running 30 s later")
+        ended = time.monotonic() - t
+        if proc.returncode == 0:  # the run was over before the signal
+            continue
+        assert proc.returncode == 130, f"at {delay:.2f} s: {err}"
+        assert err.strip().splitlines() == ["slidingmode: interrupted"], f"at {delay:.2f} s: {err}"
+        assert ended < 2.0, f"Ctrl-C at {delay:.2f} s took {ended:.2f} s to end the run"
+        assert _group(proc.pid) == [], f"at {delay:.2f} s: processes left"
+        assert _leftovers(tmp_path) == [], f"at {delay:.2f} s"
+        assert sorted(p.name for p in out.iterdir()) == files, f"at {delay:.2f} s"
+
+
 def test_ctrl_c_while_compiling_ends_at_once(tmp_path):
     """An empty cache: the loop is compiling when the signal comes."""
     env = {**os.environ, "SLIDINGMODE_CACHE_DIR": str(tmp_path / "cache")}

@@ -61,14 +61,14 @@ EARLY = textwrap.dedent("""
 # worker just forked, which then waited for ever on the queue lock that the stopping pool holds
 LOOP = textwrap.dedent("""
     import multiprocessing, time
-    from slidingmode._workers import starting_workers, worker_signals
+    from slidingmode._workers import starting_workers, stop_pool, worker_signals
 
     ctx = multiprocessing.get_context("fork")
     t0 = time.monotonic()
     for i in range(N):
         with starting_workers():
             pool = ctx.Pool(1, initializer=worker_signals)
-        pool.terminate()
+        stop_pool(pool)
     print("stopped", N, "pools", flush=True)
 """)
 

@@ -81,3 +81,26 @@ def starting_workers():
 
     with held(_HELD):
         yield
+
+
+def stop_pool(pool, grace: float = 1.0) -> None:
+    """``pool.terminate()`` (a :class:`multiprocessing.pool.Pool`) that cannot wait for ever:
+    a worker not gone ``grace`` seconds later is killed. A worker that missed its SIGTERM
+    (forked a moment before it) waited on the queue lock the terminating pool holds, and the
+    pool's join waited for it without end; killed, it has nothing to leave behind but a file in
+    a folder being thrown away, or written beside its target (atomic_path)."""
+    import threading
+
+    done = threading.Event()
+    procs = list(getattr(pool, "_pool", []))
+
+    def watchdog() -> None:
+        if not done.wait(grace):
+            for p in procs + list(getattr(pool, "_pool", [])):
+                p.kill()  # a worker already reaped is left alone
+
+    threading.Thread(target=watchdog, name="slidingmode-pool-stop", daemon=True).start()
+    try:
+        pool.terminate()
+    finally:
+        done.set()

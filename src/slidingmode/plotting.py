@@ -40,7 +40,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.ticker import FixedFormatter, FixedLocator, MaxNLocator
 
-from slidingmode._workers import start_method, starting_workers, worker_signals
+from slidingmode._workers import start_method, starting_workers, stop_pool, worker_signals
 from slidingmode.io import atomic_path, cache_root, private_folder
 
 CLIP_AFTER = 0.5  # s: Fig 6's y range is that of the torques after this time
@@ -1080,7 +1080,10 @@ def figure_sets(run, sets, workers: int = 1, keys: Sequence[str] | None = None,
         order = [(w, q[k]) for k in range(max(map(len, queues))) for w, q in enumerate(queues) if k < len(q)]
         with contextlib.ExitStack() as stack:
             with starting_workers():  # an interrupt meanwhile: raised once every pool can be stopped
-                pools = [stack.enter_context(ctx.Pool(1, initializer=worker_signals)) for _ in dealt]
+                pools = []
+                for _ in dealt:
+                    pools.append(ctx.Pool(1, initializer=worker_signals))
+                    stack.callback(stop_pool, pools[-1])
             if started is not None:
                 started()
             pending = []
