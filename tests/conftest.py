@@ -59,6 +59,19 @@ def short_sun2022_dict(horizon: float, controllers: tuple[str, ...]) -> dict:
     return d
 
 
+def short_sun2022_file(tmp_path, name: str, controllers=("rnftsmc", "nftsmc"), horizon: float = 0.05,
+                       **simulation):
+    """:func:`short_sun2022_dict` over ``horizon`` with ``simulation`` options added, written as
+    ``tmp_path/NAME.toml`` for a command line."""
+    import tomli_w
+
+    d = short_sun2022_dict(horizon, controllers)
+    d["simulation"].update(simulation)
+    p = tmp_path / f"{name}.toml"
+    p.write_text(tomli_w.dumps(d))
+    return p
+
+
 @pytest.fixture(scope="session")
 def dask_scheduler(tmp_path_factory):
     """A real ``dask scheduler`` and two ``dask worker`` processes on loopback; yields the address."""

@@ -16,6 +16,7 @@ from pathlib import Path
 import pytest
 
 from slidingmode.scenario import load_scenario
+from tests.conftest import short_sun2022_file
 
 CLI = [sys.executable, "-m", "slidingmode.cli"]
 
@@ -360,28 +361,15 @@ def test_a_symlinked_out_replaces_the_folder_it_points_to_and_keeps_the_link(tmp
     assert _leftovers(real) == []
 
 
-def _short_toml(tmp_path: Path, name: str, controllers=("rnftsmc", "nftsmc"), **simulation) -> Path:
-    """sun2022 over 0.05 s with only ``controllers``, ``simulation`` options added."""
-    import tomli_w
-
-    from tests.conftest import short_sun2022_dict
-
-    d = short_sun2022_dict(0.05, controllers)
-    d["simulation"].update(simulation)
-    p = tmp_path / f"{name}.toml"
-    p.write_text(tomli_w.dumps(d))
-    return p
-
-
 def test_a_run_where_every_controller_diverged_leaves_the_earlier_run(tmp_path):
     """Nothing succeeded, so nothing is written: the earlier folder stays byte for byte, and the
     command says which runs diverged and exits 1."""
     out = tmp_path / "keep"
-    good = subprocess.run([*CLI, "run", str(_short_toml(tmp_path, "good")), "--out", str(out), "--no-figures"],
+    good = subprocess.run([*CLI, "run", str(short_sun2022_file(tmp_path, "good")), "--out", str(out), "--no-figures"],
                           capture_output=True, text=True, timeout=600)
     assert good.returncode == 0, good.stderr
     before = {p.name: p.read_bytes() for p in out.iterdir()}
-    bad = subprocess.run([*CLI, "run", str(_short_toml(tmp_path, "bad", max_abs=0.5)), "--out", str(out),
+    bad = subprocess.run([*CLI, "run", str(short_sun2022_file(tmp_path, "bad", max_abs=0.5)), "--out", str(out),
                           "--no-figures", "-q"], capture_output=True, text=True, timeout=600)
     assert bad.returncode == 1 and "Traceback" not in bad.stderr
     lines = bad.stderr.strip().splitlines()
@@ -391,7 +379,7 @@ def test_a_run_where_every_controller_diverged_leaves_the_earlier_run(tmp_path):
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
     assert _leftovers(tmp_path) == []
     # one of two diverging: the other's results are written, and the exit is still 1
-    half = subprocess.run([*CLI, "run", str(_short_toml(tmp_path, "half", max_torque=190.0)), "--out", str(out),
+    half = subprocess.run([*CLI, "run", str(short_sun2022_file(tmp_path, "half", max_torque=190.0)), "--out", str(out),
                            "--no-figures", "-q"], capture_output=True, text=True, timeout=600)
     assert half.returncode == 1, half.stderr  # rnftsmc's 200 N m exceed the bound, nftsmc's 181 do not
     assert half.stderr.strip().splitlines() == [line for line in half.stderr.strip().splitlines()

@@ -11,7 +11,7 @@ import pytest
 from slidingmode.errors import SimulationDivergedError
 from slidingmode.scenario import scenario_from_dict
 from slidingmode.studies.sweep import draw_sample, perturbed_jobs, summary
-from tests.conftest import short_sun2022_dict
+from tests.conftest import short_sun2022_dict, short_sun2022_file
 
 MAX_ABS = 1.643  # rad, rad/s: between the peaks of rnftsmc's runs (1.588 .. 1.647 rad); nftsmc below peaks above 2
 
@@ -158,23 +158,11 @@ def _cli(*args, cwd=None):
                           cwd=cwd)
 
 
-def _short_file(tmp_path, name, controllers=("rnftsmc", "nftsmc"), **simulation):
-    import tomli_w
-
-    from tests.conftest import short_sun2022_dict
-
-    d = short_sun2022_dict(0.05, controllers)
-    d["simulation"].update(simulation)
-    p = tmp_path / f"{name}.toml"
-    p.write_text(tomli_w.dumps(d))
-    return p
-
-
 def test_a_sweep_where_a_controller_diverged_on_every_sample_says_so_and_exits_1(tmp_path):
     """Peak torques over samples 0-3 of seed 0: rnftsmc 234, 314, 285, 243 N m; nftsmc 214, 294,
     265, 223. A bound of 230 fails rnftsmc on every sample and nftsmc on two; 240 fails both on
     some only (then the flagged rows are data, and the exit is 0)."""
-    f = _short_file(tmp_path, "s230", max_torque=230.0)
+    f = short_sun2022_file(tmp_path, "s230", max_torque=230.0)
     res = _cli("sweep", str(f), "--samples", "4", "--workers", "1", "--no-figures", "-q", "--out", str(tmp_path / "a"))
     assert res.returncode == 1, res.stderr
     assert res.stderr.strip().splitlines() == [
@@ -183,7 +171,7 @@ def test_a_sweep_where_a_controller_diverged_on_every_sample_says_so_and_exits_1
     summ = pd.read_csv(tmp_path / "a" / "summary.csv")  # the files are written all the same
     count = summ[summ.metric == "diverged_runs"].set_index("controller")["mean"]
     assert count.to_dict() == {"nftsmc": 2.0, "rnftsmc": 4.0}
-    f = _short_file(tmp_path, "s240", max_torque=240.0)
+    f = short_sun2022_file(tmp_path, "s240", max_torque=240.0)
     res = _cli("sweep", str(f), "--samples", "4", "--workers", "1", "--no-figures", "-q", "--out", str(tmp_path / "b"))
     assert res.returncode == 0 and res.stderr == "", res.stderr
     runs = pd.read_parquet(tmp_path / "b" / "runs.parquet")
@@ -192,7 +180,7 @@ def test_a_sweep_where_a_controller_diverged_on_every_sample_says_so_and_exits_1
 
 def test_tuning_where_every_trial_diverged_writes_no_best_gains_and_exits_1(tmp_path):
     pytest.importorskip("optuna")
-    f = _short_file(tmp_path, "t", ("rnftsmc", "ctc_pd"), max_abs=0.5)  # q1 starts at 0.8: beyond, whatever the gains
+    f = short_sun2022_file(tmp_path, "t", ("rnftsmc", "ctc_pd"), max_abs=0.5)  # q1 starts at 0.8: beyond, whatever the gains
     out = tmp_path / "t-tune"
     res = _cli("tune", str(f), "--controller", "ctc_pd", "--trials", "2", "--batch", "2", "--workers", "1", "-q",
                "--out", str(out))
