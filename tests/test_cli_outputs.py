@@ -25,8 +25,8 @@ def _short(tmp_path, name="short.toml"):
     """sun2022 over 2 s, its load step at 1 s (the file a user edits from ``scenario show``)."""
     text = _cli("scenario", "show", "sun2022").stdout
     text = text.replace("horizon = 20.0", "horizon = 2.0").replace("time = 10.0", "time = 1.0").replace(
-        "after = 10.0", "after = 1.0")
-    assert "horizon = 2.0" in text and "time = 1.0" in text
+        "after = 10.0", "after = 1.0").replace("uniform = [8.0, 12.0]", "uniform = [0.8, 1.2]")  # the load_time drawn
+    assert "horizon = 2.0" in text and "time = 1.0" in text and "[0.8, 1.2]" in text
     f = tmp_path / name
     f.write_text(text)
     return f

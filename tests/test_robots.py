@@ -75,7 +75,7 @@ def test_payload_and_inertia_scale():
     M = pin.crba(m2, d2, q)
     M = np.triu(M) + np.triu(M, 1).T
     assert _rel(chain.with_params(payload_mass=2.0).mass_matrix(q), M) < 1e-12
-    with pytest.raises(ValueError, match=r"unknown parameter\(s\) \['m2'\]"):
+    with pytest.raises(ValueError, match=r"unknown parameter 'm2' of a SerialChain; known: forward_algorithm, "):
         chain.with_params(m2=3.0)
 
 

@@ -107,7 +107,8 @@ def test_single_plant_parameters_are_drawn_applied_and_round_trip(tmp_path):
     again = scenario_from_dict(tomllib.loads(dump_toml(sc)))
     assert again.sweep == sc.sweep
     d["sweep"] = {"plant": {"m3": {"uniform": [1, 2]}}}
-    with pytest.raises(ScenarioError, match="sweep.plant: unknown parameter 'm3'; this plant's: m1, m2"):
+    with pytest.raises(ScenarioError,
+                       match=r"sweep.plant: unknown parameter 'm3' \(did you mean 'm2'\?\); this plant's: m1, m2"):
         scenario_from_dict(d)
 
 
