@@ -44,7 +44,7 @@ from numba.core.dispatcher import Dispatcher
 from slidingmode.errors import OutputError, ParameterError
 from slidingmode.io import cache_root, private_folder
 from slidingmode.kernels import KERNELS
-from slidingmode.params import Component
+from slidingmode.params import Component, _builtin
 
 _LOCK = threading.Lock()
 _LOADED: dict[str, object] = {}
@@ -239,11 +239,7 @@ class _Writer:
         if inspect.isfunction(fn) and fn not in KERNELS:  # numba would only say "Untyped global name"
             raise ParameterError(f"{who} {key[1]} is a plain function: decorate it with @slidingmode.kernel "
                                  "(from slidingmode import kernel)", "kernel", "decorated with @kernel", key[1])
-        if key not in self.imports:
-            base = key[1]
-            name = base if base not in self.imports.values() else f"{base}_{len(self.imports)}"
-            self.imports[key] = name
-        return self.imports[key]
+        return self._import_name(key)
 
     def call(self, fn, owner, args: list[str], indent: int = 4) -> str:
         """The loop's call of ``owner``'s kernel ``fn`` with ``args`` (what the contract passes:
@@ -265,10 +261,13 @@ class _Writer:
 
     def alias_class(self, cls: type) -> str:
         """The name under which the loop imports the module-level class ``cls``."""
-        key = (cls.__module__, cls.__qualname__)
+        return self._import_name((cls.__module__, cls.__qualname__))
+
+    def _import_name(self, key: tuple[str, str]) -> str:
+        """The loop's name for ``(module, name)``: the name itself, unless another import took it."""
         if key not in self.imports:
-            name = cls.__qualname__
-            self.imports[key] = name if name not in self.imports.values() else f"{name}_{len(self.imports)}"
+            base = key[1]
+            self.imports[key] = base if base not in self.imports.values() else f"{base}_{len(self.imports)}"
         return self.imports[key]
 
 
@@ -642,9 +641,8 @@ def compile_error(exc: Exception, loop: Loop) -> Exception:
     comps += [loop.nominal, loop.true, loop.friction]
     users = {}
     for c in comps:
-        mod = type(c).__module__
-        if mod != "slidingmode" and not mod.startswith("slidingmode."):
-            users.setdefault(_label(c), getattr(sys.modules.get(mod), "__file__", None))
+        if not _builtin(type(c)):
+            users.setdefault(_label(c), getattr(sys.modules.get(type(c).__module__), "__file__", None))
     if not users:
         return exc
     text = _ANSI.sub("", str(exc))
