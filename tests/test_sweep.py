@@ -157,6 +157,11 @@ def test_a_load_time_distribution_past_the_horizon_is_refused(tmp_path):
     with pytest.raises(ParameterError, match=r"sweep.load_time must lie within the horizon \[0, 2\] s, got uniform"):
         run_sweep(sc, 2, 0, tmp_path / "out", workers=1, progress=False)
     assert not (tmp_path / "out").exists()
+    from slidingmode.studies.tune import run_tune
+
+    with pytest.raises(ParameterError, match=r"sweep.load_time must lie within the horizon"):  # tuning over samples
+        run_tune(sc, "rnftsmc", 1, tmp_path / "out", samples=2, workers=1, progress=False)
+    assert not (tmp_path / "out").exists()
     d["sweep"]["load_time"] = {"normal": [5.0, 0.1]}
     with pytest.raises(ParameterError, match="got normal mean 5"):
         run_sweep(scenario_from_dict(d), 2, 0, tmp_path / "out", workers=1, progress=False)

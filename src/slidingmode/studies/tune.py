@@ -145,7 +145,6 @@ def objective_jobs(sc, cid: str, table: dict, samples: int, seed: int) -> list:
         return perturbed_jobs(one, {})
     if not sc.sweep:
         raise ParameterError(f"tuning over samples needs a [sweep] table in scenario {sc.name!r}")
-    check_load_time(sc.sweep, sc.horizon)
     return [perturbed_jobs(one, draw_sample(sc, seed, i))[0] for i in range(samples)]
 
 
@@ -292,6 +291,8 @@ def run_tune(sc, cid: str, trials: int, out: str | Path, storage: str | None = N
     w = tuning_weights(sc)
     samples = integer("samples", int(w.get("samples", 0)) if samples is None else samples)
     setup_jobs = objective_jobs(sc, cid, spec.controller.table(), samples, seed)  # checks the setup before any work
+    if samples:  # the samples' load steps inside the run (once here, not with every trial's jobs)
+        check_load_time(sc.sweep, sc.horizon)
     out = check_out(out, "tune")  # not a run's or a sweep's folder (a study's own resumes)
     pool = pool or TaskPool(workers, scheduler)  # a pool passed in (a study's) overrides workers/scheduler
     if storage is None:  # the default SQLite file lives in out; with a URL, out is made when its files are written
