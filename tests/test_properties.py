@@ -166,8 +166,14 @@ def test_a_bad_value_is_the_packages_error_or_accepted(path, value):
 KNOWN = {p: set(v) for p, v in _paths(tomllib.loads(dump_toml(load_scenario("sun2022")))) if isinstance(v, dict)}
 
 
+#: identifiers drawn directly (a filter over arbitrary text discarded most draws and failed
+#: Hypothesis's filter_too_much health check now and then); the filter drops the ~10 % that
+#: ``\w`` admits but ``str.isidentifier`` does not
+IDENTIFIERS = st.from_regex(r"[^\W\d]\w{0,11}", fullmatch=True).filter(str.isidentifier)
+
+
 @settings(max_examples=150, deadline=None)
-@given(st.sampled_from(TABLES), st.text(min_size=1, max_size=12).filter(lambda k: k.isidentifier()))
+@given(st.sampled_from(TABLES), IDENTIFIERS)
 def test_an_unknown_key_is_named(path, key):
     d = copy.deepcopy(BASE)
     table = d
