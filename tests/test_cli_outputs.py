@@ -239,3 +239,8 @@ def test_plot_of_a_run_with_a_users_law_imports_it_from_the_scenarios_folder(tmp
     assert res.returncode == 0, res.stderr
     assert (out / "fig2.png").is_file() and (out / "fig2.pdf").is_file()
     assert (out / "scenario.toml").read_text().splitlines()[0] == f'# scenario folder: "{src}"'
+    # the folder's scenario.toml reruns from anywhere: its law is found where the scenario came from
+    again = tmp_path / "runs" / "again"
+    res = _cli("run", str(out / "scenario.toml"), "--out", str(again), "--no-figures", "-q", cwd=elsewhere)
+    assert res.returncode == 0, res.stderr
+    assert (again / "metrics.csv").read_text() == (out / "metrics.csv").read_text()

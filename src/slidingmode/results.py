@@ -100,63 +100,34 @@ def write_trajectories(run, path: Path, write=None) -> None:
         Path(tmp).write_bytes(buf.getbuffer())
 
 
-_FOLDER_LINE = "# scenario folder: "
-
-
 def scenario_file_text(sc) -> str:
     """The ``scenario.toml`` of a run folder: the resolved scenario, headed (for a scenario file)
     by a comment with the folder it was loaded from, where its own modules (``law =
-    "mylaws:MyLaw"``) are imported from when the folder is read back (``slidingmode plot``)."""
+    "mylaws:MyLaw"``) are imported from when the file is read back (``slidingmode plot``, or a
+    rerun of the file)."""
     import json
     import os
 
-    from slidingmode.scenario import dump_toml
+    from slidingmode.scenario import FOLDER_LINE, dump_toml
 
     text = dump_toml(sc)
     if sc.folder is None:
         return text
-    return f"{_FOLDER_LINE}{json.dumps(os.path.abspath(sc.folder))}\n{text}"
-
-
-def _recorded_folder(text: str) -> str | None:
-    import json
-
-    first = text.split("\n", 1)[0]
-    if first.startswith(_FOLDER_LINE):
-        try:
-            folder = json.loads(first[len(_FOLDER_LINE):])
-        except ValueError:
-            return None
-        return folder if isinstance(folder, str) else None
-    return None
-
-
-def load_scenario_file(path):
-    """A run folder's ``scenario.toml``, its own modules imported from the folder the scenario was
-    loaded from (its first line), else from beside the file."""
-    import tomllib
-
-    from slidingmode.scenario import read_text, scenario_from_dict
-
-    text, name, own, origin = read_text(path)
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{path}: not valid TOML: {exc}", "scenario", "valid TOML", None) from None
-    return scenario_from_dict(data, name, _recorded_folder(text) or own, origin, text)
+    return f"{FOLDER_LINE}{json.dumps(os.path.abspath(sc.folder))}\n{text}"
 
 
 def load_run(folder):
     """A run folder (``scenario.toml``, ``trajectories.nc``) read back as a
     :class:`~slidingmode.experiment.ScenarioRun`: what ``slidingmode plot DIR`` redraws."""
     from slidingmode.experiment import ScenarioRun
+    from slidingmode.scenario import load_scenario
 
     folder = Path(folder)
     for name in ("scenario.toml", "trajectories.nc"):
         if not (folder / name).is_file():
             raise ScenarioError(f"{folder} is not a run folder: it has no {name}", "folder", "a run folder",
                                 str(folder))
-    sc = load_scenario_file(folder / "scenario.toml")
+    sc = load_scenario(folder / "scenario.toml")
     path = folder / "trajectories.nc"
     try:
         return ScenarioRun(sc, _read_trajectories(path))

@@ -458,14 +458,35 @@ def read_text(source) -> tuple[str, str, Path | None, str]:
     return text, path.stem, path.resolve().parent, str(path.resolve())
 
 
+#: the first line of a run folder's ``scenario.toml``: the folder its scenario was loaded from
+FOLDER_LINE = "# scenario folder: "
+
+
+def recorded_folder(text: str) -> str | None:
+    """The folder named by a :data:`FOLDER_LINE` heading ``text``, if it names one that exists."""
+    import json
+
+    first = text.split("\n", 1)[0]
+    if not first.startswith(FOLDER_LINE):
+        return None
+    try:
+        folder = json.loads(first[len(FOLDER_LINE):])
+    except ValueError:
+        return None
+    return folder if isinstance(folder, str) and Path(folder).is_dir() else None
+
+
 def load_scenario(source) -> Scenario:
-    """Load a built-in scenario by name (``"sun2022"``) or a TOML file by path."""
+    """Load a built-in scenario by name (``"sun2022"``) or a TOML file by path. A run folder's
+    ``scenario.toml`` (headed by the folder its scenario came from) finds its user modules and
+    relative files there, so a run can be rerun or redrawn from its folder; any other file,
+    beside itself."""
     text, name, folder, origin = read_text(source)
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{source}: not valid TOML: {exc}", "scenario", "valid TOML", None) from None
-    return scenario_from_dict(data, name, folder, origin, text)
+    return scenario_from_dict(data, name, recorded_folder(text) or folder, origin, text)
 
 
 # ---------------------------------------------------------------------------- dumping
