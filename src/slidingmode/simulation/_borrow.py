@@ -162,3 +162,32 @@ def stack_matrix(typingctx, rows, cols):
         return ary._getvalue()
 
     return aryty(rows, cols), codegen
+
+
+@intrinsic(prefer_literal=True)
+def matrix_rows(typingctx, mat, count):
+    """The first ``count`` (a compile-time constant) rows of the C-contiguous 2-D array ``mat``
+    as a tuple of borrowed 1-D views: named rows of one buffer, e.g. of :func:`stack_matrix`."""
+    if not isinstance(mat, types.Array) or mat.ndim != 2 or mat.layout != "C":
+        return None
+    if not isinstance(count, types.IntegerLiteral):
+        return None
+    k = count.literal_value
+    rowty = types.Array(mat.dtype, 1, "C")
+    tupty = types.UniTuple(rowty, k)
+
+    def codegen(context, builder, signature, args):
+        src = context.make_array(signature.args[0])(context, builder, value=args[0])
+        cols = builder.extract_value(src.shape, 1)
+        intp = context.get_value_type(types.intp)
+        out = cgutils.get_null_value(context.get_value_type(tupty))
+        for r in range(k):
+            ary = context.make_array(rowty)(context, builder)
+            context.populate_array(ary, data=builder.gep(src.data, [builder.mul(cols, intp(r))]),
+                                   shape=cgutils.pack_array(builder, [cols]),
+                                   strides=cgutils.pack_array(builder, [builder.extract_value(src.strides, 1)]),
+                                   itemsize=src.itemsize, meminfo=None)
+            out = builder.insert_value(out, ary._getvalue(), r)
+        return out
+
+    return tupty(mat, count), codegen

@@ -259,6 +259,10 @@ class _Writer:
                     f"({', '.join(_contract_names(args))})", "kernel", f"{len(args)} arguments", len(params))
         return _call(name, args, indent)
 
+    def alias_function(self, module: str, name: str) -> str:
+        """The name under which the loop imports the module-level function ``module.name``."""
+        return self._import_name((module, name))
+
     def alias_class(self, cls: type) -> str:
         """The name under which the loop imports the module-level class ``cls``."""
         return self._import_name((cls.__module__, cls.__qualname__))
@@ -313,27 +317,34 @@ def _law_function(w: _Writer, k: int, law) -> str:
                 + w.call(law.kernels()["kernel"], law,
                          ["t", "x", "g[0]", f"State({_segment('xc', 0, ns)}, {_segment('dxc', 0, ns)})",
                           f"LawOutput(out.u, out.s, {_segment('out.diag', 0, nd)})"]) + "\n")
-    lines = [head + f'    """{label}; u = (qdd_d - R) - phi."""']
+    # the parts' intermediates (phi, sw, R and G_s) on the stack of the law: after inlining LLVM
+    # keeps them in registers, where buffers it cannot prove distinct from the signals would be
+    # stored and loaded again at every use
+    zeros = w.alias_function("slidingmode.simulation._borrow", "stack_zeros")
+    lines = [head + f'    """{label}; u = (qdd_d - R) - phi."""',
+             f"    phi, sw, r = {zeros}(N, 1), {zeros}(N, 1), {zeros}(N, 1)"]
     xo, do = 0, 0
     # G_s only for a reaching law that reads it: otherwise the surface gets an empty array and
     # the loop compiles none of its arithmetic (a pow per joint and stage on the NFTSM surface)
     reads_gs = any(getattr(c, "reads_gs", False) for role, c in parts if role == "reaching")
-    gs = "b.gs" if reads_gs else _segment("b.gs", 0, 0)
+    gs = "gs" if reads_gs else _segment("b.gs", 0, 0)
+    if reads_gs:
+        lines.append(f"    gs = {zeros}(N, 1)")
     for j, (role, c) in enumerate(parts):
         kern = c.kernels()["kernel"]
         if role == "switching":
-            lines.append(w.call(kern, c, ["out.s", f"g[{j}]", "b.sw"]))
+            lines.append(w.call(kern, c, ["out.s", f"g[{j}]", "sw"]))
             continue
         ns, nd = c.n_state(n), c.n_diag(n)
         st = f"State({_segment('xc', xo, ns)}, {_segment('dxc', xo, ns)})"
         dg = _segment("out.diag", do, nd)
         xo, do = xo + ns, do + nd
         if role == "surface":
-            lines.append(w.call(kern, c, ["t", "x", f"g[{j}]", st, f"SurfaceOutput(out.s, {gs}, b.phi, {dg})"]))
+            lines.append(w.call(kern, c, ["t", "x", f"g[{j}]", st, f"SurfaceOutput(out.s, {gs}, phi, {dg})"]))
         else:
-            lines.append(w.call(kern, c, ["t", "x", f"g[{j}]", f"Sliding(out.s, {gs}, b.sw)", st,
-                                          f"ReachingOutput(b.r, {dg})"]))
-    lines += ["    for i in range(N):", "        out.u[i] = (x.qddr[i] - b.r[i]) - b.phi[i]"]
+            lines.append(w.call(kern, c, ["t", "x", f"g[{j}]", f"Sliding(out.s, {gs}, sw)", st,
+                                          f"ReachingOutput(r, {dg})"]))
+    lines += ["    for i in range(N):", "        out.u[i] = (x.qddr[i] - r[i]) - phi[i]"]
     return "\n".join(lines) + "\n"
 
 

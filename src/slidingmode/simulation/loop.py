@@ -45,7 +45,7 @@ from slidingmode.kernels import kernel
 from slidingmode.linalg import matvec
 from slidingmode.observers.base import Estimate, ObserverSignals
 from slidingmode.plants.joints import joint_trig
-from slidingmode.simulation._borrow import atomic_read, borrow_all, segment
+from slidingmode.simulation._borrow import atomic_read, borrow_all, matrix_rows, segment, stack_matrix, stack_zeros
 
 # --- slots: from here to the end marker, compose writes the components of a simulation ---
 # isort: split
@@ -123,11 +123,14 @@ def observer_deriv(obs, t, x, g, z, dz):
 NX = 2 * N + NZ + NC  # the integrated state: q, qd, observer, controller
 OZ = 2 * N  # where the observer's state starts in it
 OC = 2 * N + NZ  # where the controller's starts
-#: the signals logged per joint, the first rows of the buffer ``S`` (see :func:`buffers`)
+#: the signals logged per joint, the first rows of the buffer ``S`` (see :data:`Buffers`)
 LOGGED = ("qr", "qdr", "qddr", "tau", "s", "gh", "qdd", "gamma")
 #: every per-joint signal of a stage: rows of ``S``
 ROWS = LOGGED + ("qm", "qdm", "qdu", "h0", "h", "u", "fr", "d", "rhs", "gs", "phi", "sw", "r", "held", "tdel", "tlim",
                  "tauc")
+#: the stage's buffers, on the stack of :func:`run`: ``S`` (a row per entry of :data:`ROWS`, each also
+#: a field by its name), the nominal and true mass matrices, cos and sin of the true and the
+#: measured angles, scratch, the times of the cached time-only terms, a log-only evaluation's diagnostics
 Buffers = collections.namedtuple("Buffers", ("S", "M0", "M", "cs", "csm", "work", "tlast", "diag_log") + ROWS)
 #: the integrator's state and trial state, its stage derivative, the RK sum, the held derivative
 Integrator = collections.namedtuple("Integrator", "x xt kk acc dxb")
@@ -137,15 +140,9 @@ Views = collections.namedtuple("Views", "q qd z xc dq qdd dz dxc")
 #: law slot a tuple of its parts' gains, per observer slot its gains, and the reference's and the
 #: disturbance's packed values
 Params = collections.namedtuple("Params", "nominal friction laws observers p_ref p_dist")
-
-
-def buffers(n: int, nz: int, nc: int, nd: int):
-    """``(Buffers, Integrator)`` for a loop of ``n`` joints: NumPy arrays the run borrows."""
-    S = np.zeros((len(ROWS), n))
-    b = Buffers(S, np.zeros((n, n)), np.zeros((n, n)), np.zeros(2 * n), np.zeros(2 * n), np.zeros(n * (n + 2)),
-                np.full(2, np.nan), np.zeros(max(nd, 1)), *S)
-    nx = 2 * n + max(nz, 1) + max(nc, 1)
-    return b, Integrator(*(np.zeros(nx) for _ in Integrator._fields))
+NROWS = len(ROWS)
+NCS = 2 * N  # cos and sin per joint
+NWORK = N * (N + 2)
 
 
 @kernel
@@ -260,24 +257,36 @@ def log_row(k, t, x, v, b, L_t, L_x, L_sig):
 # error_model="numpy": a division by zero gives inf or NaN (which the divergence check reports) with
 # no exception path compiled into every division
 @njit(cache=True, nogil=True, error_model="numpy")
-def run(t0, dt, nsteps, ctrl_every, log_every, P_true, event_steps, G_, bounds, knobs, stop, B_, I_, L_t, L_x, L_sig,
-        diag, law, obs):
-    """Integrate the closed loop with fixed steps (RK4 or Euler, as compiled) from ``I_.x``.
+def run(t0, dt, nsteps, ctrl_every, log_every, P_true, event_steps, G_, bounds, knobs, stop, x0, L_t, L_x, L_sig,
+        diag, diag_log, law, obs):
+    """Integrate the closed loop with fixed steps (RK4 or Euler, as compiled) from ``x0`` (``NX``
+    entries: ``q``, ``qd``, the observer's and the controller's states).
 
     ``ctrl_every = 0``: control at every stage (a loop with ``SAMPLED`` false); ``m > 0``:
     zero-order hold, the control and the observer's and controller's states (by forward Euler
     over the period) updated every ``m`` steps. ``G_``: the components' parameters (``Params``
     of the slots block); ``knobs``: the sensor model and the torque limits (see
-    :meth:`~slidingmode.simulation.SimOptions.knobs`); ``B_``, ``I_``: the buffers of
-    :func:`buffers`. Returns ``(status, step, index, value)``: status 0 ok, 1 diverged (``index``
-    from :func:`check`), 2 stopped by a request.
+    :meth:`~slidingmode.simulation.SimOptions.knobs`); ``diag``: the law's diagnostics (written),
+    ``diag_log``: scratch of its size for log-only evaluations. Returns ``(status, step, index,
+    value)``: status 0 ok, 1 diverged (``index`` from :func:`check`), 2 stopped by a request.
     """
     if (ctrl_every > 0) != SAMPLED:
         raise ValueError("ctrl_every does not match the control mode this loop was compiled for")
     G = borrow_all(G_)
     P_true = borrow_all(P_true)
-    b = borrow_all(B_)
-    it = borrow_all(I_)
+    # the buffers and the integrator on this function's stack, the state copied in from x0: LLVM
+    # sees each signal row as memory nothing else reaches and keeps it in registers (rows of an
+    # array from Python could alias any other array, so every write forced reloads)
+    S = stack_matrix(NROWS, N)
+    tlast = stack_zeros(2, 1)
+    tlast[0] = np.nan
+    tlast[1] = np.nan
+    b = Buffers(S, stack_matrix(N, N), stack_matrix(N, N), stack_zeros(NCS, 1), stack_zeros(NCS, 1),
+                stack_zeros(NWORK, 1), tlast, borrow_all(diag_log), *matrix_rows(S, NROWS))
+    it = Integrator(stack_zeros(NX, 1), stack_zeros(NX, 1), stack_zeros(NX, 1), stack_zeros(NX, 1),
+                    stack_zeros(NX, 1))
+    for i in range(NX):
+        it.x[i] = x0[i]
     x, xt, kk, acc = it.x, it.xt, it.kk, it.acc
     period = dt * ctrl_every
     measuring = SAMPLED and knobs[0] != 0.0  # the controller sees measured angles (and velocities)

@@ -290,20 +290,18 @@ def simulate(
         tuple(_law_gains(controller if k == law else s.component, n) for k, s in enumerate(loop.laws)),
         tuple((observer if k == obs else s.component).gains(n) for k, s in enumerate(loop.observers)),
         reference.pack(), plant.disturbance.pack())
-    B, I = module.buffers(n, nz, nc, nd)
-    I.x[:] = np.concatenate([q0, qd0, z0, xc0])
-    nx = I.x.shape[0]
+    x0 = np.concatenate([q0, qd0, z0, xc0]).astype(float)
+    nx = x0.shape[0]
     bounds = np.array([options.max_abs] * (2 * n) + [options.max_state] * (NZ + NC) + [options.max_torque])
     L_t, L_x, L_sig = np.zeros(nlog), np.zeros((nlog, nx)), np.zeros((nlog, len(module.LOGGED), n))
-    diag = np.zeros(max(nd, 1))
+    diag, diag_log = np.zeros(max(nd, 1)), np.zeros(max(nd, 1))
     stop = np.zeros(1)
     run = module.run
     args = [float(t0), options.dt, nsteps, ctrl_every, log_every, P_true, event_steps, G, bounds, options.knobs(n), stop,
-            B, I, L_t, L_x, L_sig, diag, law, obs]
+            x0, L_t, L_x, L_sig, diag, diag_log, law, obs]
     misses = sum(run.stats.cache_misses.values())
     hits = sum(run.stats.cache_hits.values())
     if not run.signatures:  # compile or load here, where Ctrl-C can interrupt it, not in the loop's thread
-        x0 = I.x.copy()
         with compile_lock(module):  # another process compiling this loop now: wait, then load its machine code
             t_compile = time.perf_counter()
             try:
@@ -311,7 +309,7 @@ def simulate(
             except NumbaError as exc:
                 raise compile_error(exc, loop) from exc
             t_compile = time.perf_counter() - t_compile
-        I.x[:] = x0
+        diag[:] = 0.0  # the compiling call's first stage may have counted in the law's diagnostics
     compiled_now = sum(run.stats.cache_misses.values()) > misses
     if compiled_now:
         from slidingmode.feedback import record_compile
