@@ -59,6 +59,11 @@ def _dask():
 _ADDRESS = re.compile(r"(?:(?:tcp|tls|ws|wss|ucx)://)?(?:\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9._-]+):(?P<port>\d{1,5})")
 
 
+def _drop_all(record: logging.LogRecord) -> bool:
+    """A logging filter that lets nothing through."""
+    return False
+
+
 def _address_ok(address: str) -> bool:
     m = _ADDRESS.fullmatch(address.strip())
     return m is not None and 0 < int(m["port"]) < 65536
@@ -134,9 +139,11 @@ class TaskPool:
         procs = _worker_processes(cluster) if cluster is not None else []
         quiet = contextlib.ExitStack()
         if abort:  # what Dask logs of the tasks and connections it loses is noise here: we drop them on purpose
+            # (a filter, not the handlers' level: closing the cluster puts back the level it silenced,
+            # and a connection's "Batched Comm Closed" traceback was then logged while it closed)
             for handler in logging.getLogger("distributed").handlers:
-                quiet.callback(handler.setLevel, handler.level)
-                handler.setLevel(logging.CRITICAL + 1)
+                handler.addFilter(_drop_all)
+                quiet.callback(handler.removeFilter, _drop_all)
         try:
             if abort:  # SIGKILL: a worker's own SIGTERM handling (one its main module set) would be slow and noisy
                 for nanny in list(getattr(cluster, "workers", {}).values()):
