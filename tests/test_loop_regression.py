@@ -111,3 +111,73 @@ def test_a_loop_of_the_other_control_mode_is_refused(sun2022):
     with pytest.raises(ParameterError, match=r"does not hold this run.*control is sampled, the loop's continuous"):
         simulate(*args[:4], q0=sun2022.q0, qd0=sun2022.qd0, horizon=0.01, observer=spec.observer,
                  options=SimOptions(control_period=1e-3), loop=Loop.of(*args, sampled=False))
+
+
+def test_stack_rows_are_separate_zeroed_buffers():
+    """The stage's signals are ``stack_rows``: each its own zero-filled buffer of the given length."""
+    from numba import njit
+
+    from slidingmode.simulation._borrow import stack_rows
+
+    @njit
+    def use():
+        a, b, c = stack_rows(3, 2)
+        b[1] = 5.0
+        c[0] = -1.0
+        return a.copy(), b.copy(), c.copy(), a.shape[0]
+
+    a, b, c, n = use()
+    assert n == 2
+    np.testing.assert_array_equal(a, [0.0, 0.0])
+    np.testing.assert_array_equal(b, [0.0, 5.0])
+    np.testing.assert_array_equal(c, [-1.0, 0.0])
+
+
+def test_loop_transforms_once_is_scoped_to_the_loop_it_compiles(monkeypatch):
+    """While a generated loop compiles, every library but the top-level one is built without loop
+    unrolling, interleaving and vectorization (they happen once, after inlining); the hooks exist
+    on the installed numba (else the loop would compile slower without a word), numba is given
+    back its own functions afterwards, also after an error, and the results do not change."""
+    import llvmlite.binding as llvm
+    from numba import njit
+    from numba.core import codegen
+
+    from slidingmode.kernels import kernel
+    from slidingmode.simulation import _optimize
+
+    assert _optimize._hooks() is not None, "this numba lacks the hooks: generated loops compile without the change"
+    before = (codegen.create_pass_builder, codegen.CPUCodeLibrary.finalize, codegen.CPUCodeLibrary.add_llvm_module)
+    seen = []
+    create = llvm.create_pass_builder
+
+    def spy(tm, pto):
+        library = getattr(_optimize._current, "library", None)
+        seen.append((getattr(library, "name", None), pto.loop_unrolling, pto.loop_vectorization))
+        return create(tm, pto)
+
+    monkeypatch.setattr(llvm, "create_pass_builder", spy)
+
+    @kernel
+    def scaled_sum(x, a):
+        acc = 0.0
+        for i in range(x.shape[0]):
+            acc += a * x[i]
+        return acc
+
+    def run(x):
+        return scaled_sum(x, 0.5)
+
+    x = np.linspace(0.0, 1.0, 11)
+    with _optimize.loop_transforms_once(run.__qualname__):  # numba names a library by its function's qualname
+        got = njit(run)(x)
+    assert got == 0.5 * x.sum() or np.isclose(got, 0.5 * x.sum(), rtol=1e-15)
+    kernel_passes = [s for s in seen if s[0] == scaled_sum.__qualname__]
+    top_passes = [s for s in seen if s[0] == run.__qualname__]
+    assert kernel_passes and all(not u and not v for _, u, v in kernel_passes)
+    assert top_passes and any(u for _, u, v in top_passes)
+    assert (codegen.create_pass_builder, codegen.CPUCodeLibrary.finalize,
+            codegen.CPUCodeLibrary.add_llvm_module) == before
+    with pytest.raises(RuntimeError, match="inside"), _optimize.loop_transforms_once("run"):
+        raise RuntimeError("inside")
+    assert (codegen.create_pass_builder, codegen.CPUCodeLibrary.finalize,
+            codegen.CPUCodeLibrary.add_llvm_module) == before

@@ -10,7 +10,10 @@ evaluation: a large share of the run time under ``perf``. Two ways around it:
 - ``stack_zeros(n, ndim)`` is a zero-filled buffer of compile-time shape ``(n,)`` or ``(n, n)``
   on the stack of the function that calls it (``n`` a module-level int of the generated loop):
   no allocation, nothing to keep alive, and LLVM sees every ``range(x.shape[0])`` of an inlined
-  kernel as a constant trip count.
+  kernel as a constant trip count. ``stack_matrix`` and ``stack_rows`` are the same for a matrix
+  and for a tuple of separate vectors. Memory on the stack that no call receives is memory LLVM
+  knows nothing else reaches: it keeps such buffers in registers, where an array from Python
+  could alias any other array and every write to it forces reloads.
 """
 
 from __future__ import annotations
@@ -164,30 +167,30 @@ def stack_matrix(typingctx, rows, cols):
     return aryty(rows, cols), codegen
 
 
+
 @intrinsic(prefer_literal=True)
-def matrix_rows(typingctx, mat, count):
-    """The first ``count`` (a compile-time constant) rows of the C-contiguous 2-D array ``mat``
-    as a tuple of borrowed 1-D views: named rows of one buffer, e.g. of :func:`stack_matrix`."""
-    if not isinstance(mat, types.Array) or mat.ndim != 2 or mat.layout != "C":
+def stack_rows(typingctx, count, n):
+    """``count`` zero-filled float64 buffers of compile-time shape ``(n,)``, each on the stack of
+    the calling function by itself (a tuple of them): an element read or written at an index LLVM
+    cannot resolve keeps that one buffer in memory, not all of them."""
+    if not isinstance(count, types.IntegerLiteral) or not isinstance(n, types.IntegerLiteral):
         return None
-    if not isinstance(count, types.IntegerLiteral):
-        return None
-    k = count.literal_value
-    rowty = types.Array(mat.dtype, 1, "C")
-    tupty = types.UniTuple(rowty, k)
+    k, size = count.literal_value, n.literal_value
+    aryty = types.Array(types.float64, 1, "C")
+    tupty = types.UniTuple(aryty, k)
 
     def codegen(context, builder, signature, args):
-        src = context.make_array(signature.args[0])(context, builder, value=args[0])
-        cols = builder.extract_value(src.shape, 1)
+        elty = context.get_data_type(types.float64)
         intp = context.get_value_type(types.intp)
         out = cgutils.get_null_value(context.get_value_type(tupty))
         for r in range(k):
-            ary = context.make_array(rowty)(context, builder)
-            context.populate_array(ary, data=builder.gep(src.data, [builder.mul(cols, intp(r))]),
-                                   shape=cgutils.pack_array(builder, [cols]),
-                                   strides=cgutils.pack_array(builder, [builder.extract_value(src.strides, 1)]),
-                                   itemsize=src.itemsize, meminfo=None)
+            data = cgutils.alloca_once(builder, elty, size=max(size, 1))
+            cgutils.memset(builder, data, context.get_constant(types.intp, max(size, 1) * 8), 0)
+            ary = context.make_array(aryty)(context, builder)
+            context.populate_array(ary, data=data, shape=cgutils.pack_array(builder, [intp(size)]),
+                                   strides=cgutils.pack_array(builder, [intp(8)]),
+                                   itemsize=context.get_constant(types.intp, 8), meminfo=None)
             out = builder.insert_value(out, ary._getvalue(), r)
         return out
 
-    return tupty(mat, count), codegen
+    return tupty(count, n), codegen

@@ -45,7 +45,7 @@ from slidingmode.kernels import kernel
 from slidingmode.linalg import matvec
 from slidingmode.observers.base import Estimate, ObserverSignals
 from slidingmode.plants.joints import joint_trig
-from slidingmode.simulation._borrow import atomic_read, borrow_all, matrix_rows, segment, stack_matrix, stack_zeros
+from slidingmode.simulation._borrow import atomic_read, borrow_all, segment, stack_matrix, stack_rows, stack_zeros
 
 # --- slots: from here to the end marker, compose writes the components of a simulation ---
 # isort: split
@@ -93,13 +93,14 @@ def true_params(p):
 @kernel
 def law_0(t, x, g, xc, dxc, out, b):
     """NFTSMC: surface NFTSMSurface, switching RobustSat, reaching Sun26Reaching; u = (qdd_d - R) - phi."""
+    phi, sw, r = stack_zeros(N, 1), stack_zeros(N, 1), stack_zeros(N, 1)  # on the stack
     nftsm_surface(t, x, g[0], State(segment(xc, 0, 0), segment(dxc, 0, 0)),
-                  SurfaceOutput(out.s, segment(b.gs, 0, 0), b.phi, segment(out.diag, 0, 0)))
-    robust_sat_switch(out.s, g[1], b.sw)
-    sun26_reaching(t, x, g[2], Sliding(out.s, segment(b.gs, 0, 0), b.sw),
-                   State(segment(xc, 0, 0), segment(dxc, 0, 0)), ReachingOutput(b.r, segment(out.diag, 0, 0)))
+                  SurfaceOutput(out.s, segment(b.gs, 0, 0), phi, segment(out.diag, 0, 0)))
+    robust_sat_switch(out.s, g[1], sw)
+    sun26_reaching(t, x, g[2], Sliding(out.s, segment(b.gs, 0, 0), sw),
+                   State(segment(xc, 0, 0), segment(dxc, 0, 0)), ReachingOutput(r, segment(out.diag, 0, 0)))
     for i in range(N):
-        out.u[i] = (x.qddr[i] - b.r[i]) - b.phi[i]
+        out.u[i] = (x.qddr[i] - r[i]) - phi[i]
 
 
 @kernel
@@ -123,15 +124,14 @@ def observer_deriv(obs, t, x, g, z, dz):
 NX = 2 * N + NZ + NC  # the integrated state: q, qd, observer, controller
 OZ = 2 * N  # where the observer's state starts in it
 OC = 2 * N + NZ  # where the controller's starts
-#: the signals logged per joint, the first rows of the buffer ``S`` (see :data:`Buffers`)
+#: the signals logged per joint (see :func:`log_row`)
 LOGGED = ("qr", "qdr", "qddr", "tau", "s", "gh", "qdd", "gamma")
-#: every per-joint signal of a stage: rows of ``S``
-ROWS = LOGGED + ("qm", "qdm", "qdu", "h0", "h", "u", "fr", "d", "rhs", "gs", "phi", "sw", "r", "held", "tdel", "tlim",
-                 "tauc")
-#: the stage's buffers, on the stack of :func:`run`: ``S`` (a row per entry of :data:`ROWS`, each also
-#: a field by its name), the nominal and true mass matrices, cos and sin of the true and the
-#: measured angles, scratch, the times of the cached time-only terms, a log-only evaluation's diagnostics
-Buffers = collections.namedtuple("Buffers", ("S", "M0", "M", "cs", "csm", "work", "tlast", "diag_log") + ROWS)
+#: every per-joint signal of a stage: a buffer of ``N`` entries each
+ROWS = LOGGED + ("qm", "qdm", "qdu", "h0", "h", "u", "fr", "d", "rhs", "gs", "held", "tdel", "tlim", "tauc")
+#: the stage's buffers, on the stack of :func:`run`: the nominal and true mass matrices, cos and sin
+#: of the true and the measured angles, scratch, the times of the cached time-only terms, a log-only
+#: evaluation's diagnostics, and the signals of :data:`ROWS` by name
+Buffers = collections.namedtuple("Buffers", ("M0", "M", "cs", "csm", "work", "tlast", "diag_log") + ROWS)
 #: the integrator's state and trial state, its stage derivative, the RK sum, the held derivative
 Integrator = collections.namedtuple("Integrator", "x xt kk acc dxb")
 #: views of the trial state ``xt`` and of the stage derivative ``kk``
@@ -248,9 +248,11 @@ def log_row(k, t, x, v, b, L_t, L_x, L_sig):
         for j in range(N):
             g += b.M0[i, j] * v.qdd[j]
         b.gamma[i] = g
+    logged = (b.qr, b.qdr, b.qddr, b.tau, b.s, b.gh, b.qdd, b.gamma)  # LOGGED, in its order
     for r in range(len(LOGGED)):
+        row = logged[r]
         for i in range(N):
-            L_sig[k, r, i] = b.S[r, i]
+            L_sig[k, r, i] = row[i]
 
 
 # nogil: it touches no Python object, so other threads (a study's heartbeats, a Ctrl-C) run meanwhile;
@@ -277,12 +279,11 @@ def run(t0, dt, nsteps, ctrl_every, log_every, P_true, event_steps, G_, bounds, 
     # the buffers and the integrator on this function's stack, the state copied in from x0: LLVM
     # sees each signal row as memory nothing else reaches and keeps it in registers (rows of an
     # array from Python could alias any other array, so every write forced reloads)
-    S = stack_matrix(NROWS, N)
     tlast = stack_zeros(2, 1)
     tlast[0] = np.nan
     tlast[1] = np.nan
-    b = Buffers(S, stack_matrix(N, N), stack_matrix(N, N), stack_zeros(NCS, 1), stack_zeros(NCS, 1),
-                stack_zeros(NWORK, 1), tlast, borrow_all(diag_log), *matrix_rows(S, NROWS))
+    b = Buffers(stack_matrix(N, N), stack_matrix(N, N), stack_zeros(NCS, 1), stack_zeros(NCS, 1),
+                stack_zeros(NWORK, 1), tlast, borrow_all(diag_log), *stack_rows(NROWS, N))
     it = Integrator(stack_zeros(NX, 1), stack_zeros(NX, 1), stack_zeros(NX, 1), stack_zeros(NX, 1),
                     stack_zeros(NX, 1))
     for i in range(NX):

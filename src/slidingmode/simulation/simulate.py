@@ -14,6 +14,7 @@ from slidingmode._validate import integer, joint_vector, nonnegative, positive, 
 from slidingmode.errors import ParameterError, SimulationDivergedError
 from slidingmode.observers import NoObserver, Observer
 from slidingmode.plants.true_plant import TruePlant
+from slidingmode.simulation._optimize import loop_transforms_once
 from slidingmode.simulation.compose import Loop, compile_error, compile_lock, compiled_loop
 
 METHODS = {"rk4": 0, "euler": 1}
@@ -305,7 +306,8 @@ def simulate(
         with compile_lock(module):  # another process compiling this loop now: wait, then load its machine code
             t_compile = time.perf_counter()
             try:
-                run(*args[:2], 0, *args[3:])
+                with loop_transforms_once(run.py_func.__qualname__):
+                    run(*args[:2], 0, *args[3:])
             except NumbaError as exc:
                 raise compile_error(exc, loop) from exc
             t_compile = time.perf_counter() - t_compile
