@@ -303,11 +303,11 @@ def _call(name: str, args: list[str], indent: int = 4) -> str:
 
 
 def _law_function(w: _Writer, k: int, law) -> str:
-    """``law_k(t, x, g, xc, dxc, out, b)``: ``g`` is the tuple of the parts' gains."""
+    """``law_k(t, x, g, xc, dxc, out)``: ``g`` is the tuple of the parts' gains."""
     n = w.n
     parts = law.parts()
     label = f"{type(law).__name__}: " + ", ".join(f"{role} {type(c).__name__}" for role, c in parts)
-    head = f"@kernel\ndef law_{k}(t, x, g, xc, dxc, out, b):\n"
+    head = f"@kernel\ndef law_{k}(t, x, g, xc, dxc, out):\n"
     if len(parts) == 1:
         ns, nd = law.n_state(n), law.n_diag(n)
         return (head + f'    """{label}."""\n'
@@ -316,16 +316,14 @@ def _law_function(w: _Writer, k: int, law) -> str:
                           f"LawOutput(out.u, out.s, {_segment('out.diag', 0, nd)})"]) + "\n")
     # the parts' intermediates (phi, sw, R and G_s) on the stack of the law: after inlining LLVM
     # keeps them in registers, where buffers it cannot prove distinct from the signals would be
-    # stored and loaded again at every use
+    # stored and loaded again at every use (and the law takes none of the stage's buffers)
     lines = [head + f'    """{label}; u = (qdd_d - R) - phi."""',
              "    phi, sw, r = stack_zeros(N, 1), stack_zeros(N, 1), stack_zeros(N, 1)  # on the stack"]
     xo, do = 0, 0
     # G_s only for a reaching law that reads it: otherwise the surface gets an empty array and
     # the loop compiles none of its arithmetic (a pow per joint and stage on the NFTSM surface)
     reads_gs = any(getattr(c, "reads_gs", False) for role, c in parts if role == "reaching")
-    gs = "gs" if reads_gs else _segment("b.gs", 0, 0)
-    if reads_gs:
-        lines.append("    gs = stack_zeros(N, 1)")
+    lines.append(f"    gs = stack_zeros({'N' if reads_gs else 0}, 1)")
     for j, (role, c) in enumerate(parts):
         kern = c.kernels()["kernel"]
         if role == "switching":
@@ -336,9 +334,9 @@ def _law_function(w: _Writer, k: int, law) -> str:
         dg = _segment("out.diag", do, nd)
         xo, do = xo + ns, do + nd
         if role == "surface":
-            lines.append(w.call(kern, c, ["t", "x", f"g[{j}]", st, f"SurfaceOutput(out.s, {gs}, phi, {dg})"]))
+            lines.append(w.call(kern, c, ["t", "x", f"g[{j}]", st, f"SurfaceOutput(out.s, gs, phi, {dg})"]))
         else:
-            lines.append(w.call(kern, c, ["t", "x", f"g[{j}]", f"Sliding(out.s, {gs}, sw)", st,
+            lines.append(w.call(kern, c, ["t", "x", f"g[{j}]", "Sliding(out.s, gs, sw)", st,
                                           f"ReachingOutput(r, {dg})"]))
     lines += ["    for i in range(N):", "        out.u[i] = (x.qddr[i] - r[i]) - phi[i]"]
     return "\n".join(lines) + "\n"
@@ -395,8 +393,8 @@ def slots_source(loop: Loop) -> str:
     law_calls = []
     for k, slot in enumerate(loop.laws):
         funcs.append(_law_function(w, k, slot.component))
-        law_calls.append(f"        law_{k}(t, x, g[{k}], xc, dxc, out, b)")
-    funcs.append(_dispatch("control_law", "t, x, g, xc, dxc, out, b", law_calls, "law"))
+        law_calls.append(f"        law_{k}(t, x, g[{k}], xc, dxc, out)")
+    funcs.append(_dispatch("control_law", "t, x, g, xc, dxc, out", law_calls, "law"))
     out_calls, der_calls = [], []
     for k, slot in enumerate(loop.observers):
         o = slot.component

@@ -91,21 +91,22 @@ def true_params(p):
 
 
 @kernel
-def law_0(t, x, g, xc, dxc, out, b):
+def law_0(t, x, g, xc, dxc, out):
     """NFTSMC: surface NFTSMSurface, switching RobustSat, reaching Sun26Reaching; u = (qdd_d - R) - phi."""
     phi, sw, r = stack_zeros(N, 1), stack_zeros(N, 1), stack_zeros(N, 1)  # on the stack
+    gs = stack_zeros(0, 1)
     nftsm_surface(t, x, g[0], State(segment(xc, 0, 0), segment(dxc, 0, 0)),
-                  SurfaceOutput(out.s, segment(b.gs, 0, 0), phi, segment(out.diag, 0, 0)))
+                  SurfaceOutput(out.s, gs, phi, segment(out.diag, 0, 0)))
     robust_sat_switch(out.s, g[1], sw)
-    sun26_reaching(t, x, g[2], Sliding(out.s, segment(b.gs, 0, 0), sw),
+    sun26_reaching(t, x, g[2], Sliding(out.s, gs, sw),
                    State(segment(xc, 0, 0), segment(dxc, 0, 0)), ReachingOutput(r, segment(out.diag, 0, 0)))
     for i in range(N):
         out.u[i] = (x.qddr[i] - r[i]) - phi[i]
 
 
 @kernel
-def control_law(law, t, x, g, xc, dxc, out, b):
-    law_0(t, x, g[0], xc, dxc, out, b)
+def control_law(law, t, x, g, xc, dxc, out):
+    law_0(t, x, g[0], xc, dxc, out)
 
 
 @kernel
@@ -127,7 +128,7 @@ OC = 2 * N + NZ  # where the controller's starts
 #: the signals logged per joint (see :func:`log_row`)
 LOGGED = ("qr", "qdr", "qddr", "tau", "s", "gh", "qdd", "gamma")
 #: every per-joint signal of a stage: a buffer of ``N`` entries each
-ROWS = LOGGED + ("qm", "qdm", "qdu", "h0", "h", "u", "fr", "d", "rhs", "gs", "held", "tdel", "tlim", "tauc")
+ROWS = LOGGED + ("qm", "qdm", "qdu", "h0", "h", "u", "fr", "d", "rhs", "held", "tdel", "tlim", "tauc")
 #: the stage's buffers, on the stack of :func:`run`: the nominal and true mass matrices, cos and sin
 #: of the true and the measured angles, scratch, the times of the cached time-only terms, a log-only
 #: evaluation's diagnostics, and the signals of :data:`ROWS` by name
@@ -170,7 +171,7 @@ def stage(law, obs, t, ctrl, hold, measuring, v, b, sig, est, out, osig, G, gn, 
             for i in range(N):
                 b.work[i] = b.gh[i]
             matvec(b.M0, b.work, b.gh)
-        control_law(law, t, sig, G.laws, v.xc, v.dxc, out, b)
+        control_law(law, t, sig, G.laws, v.xc, v.dxc, out)
         if LAW_TORQUE[law]:
             for i in range(N):
                 b.tau[i] = b.u[i]
