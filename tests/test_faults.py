@@ -123,9 +123,20 @@ def test_a_signal_while_the_figures_draw_is_one_line(warm, tmp_path, sig, code, 
         assert (out / "fig2.png").exists()
 
 
-def _group(pgid: int) -> list[str]:
-    """The processes left in a process group (a stray worker of the run)."""
-    return subprocess.run(["pgrep", "-g", str(pgid)], capture_output=True, text=True).stdout.split()
+def _group(pgid: int, grace: float = 1.0) -> list[str]:
+    """The processes left in a process group (a stray worker of the run) ``grace`` seconds after
+    the run's own process ended, with their state and command line; zombies (ended, waiting for
+    init to collect them) do not count. The grace is the issue's "within about a second": a
+    worker on its way out when its parent exits was once still listed (CI, 1 of 12 moments)."""
+    deadline = time.monotonic() + grace
+    while True:
+        pids = subprocess.run(["pgrep", "-g", str(pgid)], capture_output=True, text=True).stdout.split()
+        ps = subprocess.run(["ps", "-o", "pid=,stat=,args=", "-p", ",".join(pids)], capture_output=True,
+                            text=True).stdout.splitlines() if pids else []
+        left = [line.strip() for line in ps if len(line.split()) > 1 and not line.split()[1].startswith("Z")]
+        if not left or time.monotonic() > deadline:
+            return left
+        time.sleep(0.05)
 
 
 def test_ctrl_c_at_any_moment_of_a_run_with_figures_into_an_earlier_run(warm, tmp_path):
