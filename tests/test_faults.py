@@ -456,3 +456,19 @@ def test_check_out_lets_a_command_rewrite_its_own_folder(tmp_path, command, othe
 
     folder = _results_folders(tmp_path)[other]
     assert check_out(folder, command) == folder
+
+
+def test_a_signal_after_the_command_finished_does_not_kill_its_exit():
+    """Once a command has done its work, the interpreter's exit puts the signals' default handling
+    back, and a Ctrl-C then killed the process by the signal (status -2, no line) after a complete
+    run (3 of 36 moments near a run's end). The console script ignores both signals once ``main``
+    returned a result of its own: seen from an exit handler, which runs during that exit."""
+    code = ("import atexit, signal, sys\n"
+            "atexit.register(lambda: print('ignored:', *(signal.getsignal(s) == signal.SIG_IGN"
+            " for s in (signal.SIGINT, signal.SIGTERM)), file=sys.stderr))\n"
+            "sys.argv = ['slidingmode', 'list', 'laws']\n"
+            "from _slidingmode import entry\n"
+            "entry()\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert r.stderr.strip().splitlines()[-1] == "ignored: True True", r.stderr

@@ -431,6 +431,12 @@ _FREEZE_AT_EXIT = {"reproduce", "run", "bench", "scenario", "list", "loop", "rob
 def entry() -> None:
     """The ``slidingmode`` console script."""
     code = main()
+    if code not in (130, 143):
+        # the command's work is done and said: a Ctrl-C or SIGTERM from here on is ignored. During
+        # the interpreter's exit Python puts the signals' default handling back, and one that came
+        # then killed the process by the signal (status -2, no line) after a complete run
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, signal.SIG_IGN)
     if sys.argv[1:2] and sys.argv[1] in _FREEZE_AT_EXIT:
         if code in (130, 143):
             _exit_now(code)
