@@ -24,6 +24,7 @@ from __future__ import annotations
 import multiprocessing
 import os
 import sys
+import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, replace
@@ -108,18 +109,24 @@ def pool(workers: int) -> ProcessPoolExecutor:
                                initargs=_pool_args())
 
 
-def shutdown(executor: ProcessPoolExecutor) -> None:
+def shutdown(executor: ProcessPoolExecutor, grace: float = 1.0) -> None:
     """Stop a pool now (after an interrupt or an error): cancel what has not started and end the
-    workers, without waiting for the running jobs."""
+    workers, without waiting for the running jobs. SIGTERM first (a worker's ``finally`` blocks
+    run); a worker still there ``grace`` seconds later is killed: its SIGTERM handler runs only
+    between Python's steps, so one inside a long native call (numba compiling a loop) kept a
+    Ctrl-C waiting 5 s, the grace before. Killed, it leaves nothing half-written: the loop cache
+    is written by atomic renames and the lock it held goes with it."""
     procs = list(getattr(executor, "_processes", {}).values())
     executor.shutdown(wait=False, cancel_futures=True)
     for p in procs:
         if p.is_alive():
             p.terminate()
+    deadline = time.monotonic() + grace
     for p in procs:
-        p.join(timeout=5)
+        p.join(timeout=max(deadline - time.monotonic(), 0.0))
         if p.is_alive():
             p.kill()
+            p.join(timeout=grace)
 
 
 def _run_job(job: Job, loop: Loop, reduce: Callable | None):
