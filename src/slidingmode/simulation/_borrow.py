@@ -37,6 +37,22 @@ def _view(context, builder, aryty, value):
     return dst._getvalue()
 
 
+def _stack_array(context, builder, shape: tuple[int, ...]):
+    """A zero-filled C-contiguous float64 array of the constant ``shape``, its data an ``alloca``
+    in the entry block of the function being compiled, without a memory-info pointer."""
+    count = int(np.prod(shape))
+    elty = context.get_data_type(types.float64)
+    data = cgutils.alloca_once(builder, elty, size=count)
+    cgutils.memset(builder, data, context.get_constant(types.intp, count * 8), 0)
+    ary = context.make_array(types.Array(types.float64, len(shape), "C"))(context, builder)
+    intp = context.get_value_type(types.intp)
+    strides = [8 * int(np.prod(shape[d + 1:])) for d in range(len(shape))]
+    context.populate_array(ary, data=data, shape=cgutils.pack_array(builder, [intp(x) for x in shape]),
+                           strides=cgutils.pack_array(builder, [intp(x) for x in strides]),
+                           itemsize=context.get_constant(types.intp, 8), meminfo=None)
+    return ary._getvalue()
+
+
 @intrinsic
 def borrow(typingctx, arr):
     """A view of ``arr`` without a memory-info pointer."""
@@ -62,18 +78,7 @@ def stack_zeros(typingctx, n, ndim):
     aryty = types.Array(types.float64, nd, "C")
 
     def codegen(context, builder, signature, args):
-        shape = (size,) * nd
-        count = int(np.prod(shape))
-        elty = context.get_data_type(types.float64)
-        data = cgutils.alloca_once(builder, elty, size=count)
-        cgutils.memset(builder, data, context.get_constant(types.intp, count * 8), 0)
-        ary = context.make_array(aryty)(context, builder)
-        intp = context.get_value_type(types.intp)
-        strides = [8 * (size if d == 0 and nd == 2 else 1) for d in range(nd)]
-        context.populate_array(ary, data=data, shape=cgutils.pack_array(builder, [intp(s) for s in shape]),
-                               strides=cgutils.pack_array(builder, [intp(s) for s in strides]),
-                               itemsize=context.get_constant(types.intp, 8), meminfo=None)
-        return ary._getvalue()
+        return _stack_array(context, builder, (size,) * nd)
 
     return aryty(n, ndim), codegen
 
@@ -153,19 +158,9 @@ def stack_matrix(typingctx, rows, cols):
     aryty = types.Array(types.float64, 2, "C")
 
     def codegen(context, builder, signature, args):
-        count = r * c
-        elty = context.get_data_type(types.float64)
-        data = cgutils.alloca_once(builder, elty, size=count)
-        cgutils.memset(builder, data, context.get_constant(types.intp, count * 8), 0)
-        ary = context.make_array(aryty)(context, builder)
-        intp = context.get_value_type(types.intp)
-        context.populate_array(ary, data=data, shape=cgutils.pack_array(builder, [intp(r), intp(c)]),
-                               strides=cgutils.pack_array(builder, [intp(8 * c), intp(8)]),
-                               itemsize=context.get_constant(types.intp, 8), meminfo=None)
-        return ary._getvalue()
+        return _stack_array(context, builder, (r, c))
 
     return aryty(rows, cols), codegen
-
 
 
 @intrinsic(prefer_literal=True)
@@ -176,21 +171,12 @@ def stack_rows(typingctx, count, n):
     if not isinstance(count, types.IntegerLiteral) or not isinstance(n, types.IntegerLiteral):
         return None
     k, size = count.literal_value, n.literal_value
-    aryty = types.Array(types.float64, 1, "C")
-    tupty = types.UniTuple(aryty, k)
+    tupty = types.UniTuple(types.Array(types.float64, 1, "C"), k)
 
     def codegen(context, builder, signature, args):
-        elty = context.get_data_type(types.float64)
-        intp = context.get_value_type(types.intp)
         out = cgutils.get_null_value(context.get_value_type(tupty))
         for r in range(k):
-            data = cgutils.alloca_once(builder, elty, size=max(size, 1))
-            cgutils.memset(builder, data, context.get_constant(types.intp, max(size, 1) * 8), 0)
-            ary = context.make_array(aryty)(context, builder)
-            context.populate_array(ary, data=data, shape=cgutils.pack_array(builder, [intp(size)]),
-                                   strides=cgutils.pack_array(builder, [intp(8)]),
-                                   itemsize=context.get_constant(types.intp, 8), meminfo=None)
-            out = builder.insert_value(out, ary._getvalue(), r)
+            out = builder.insert_value(out, _stack_array(context, builder, (size,)), r)
         return out
 
     return tupty(count, n), codegen

@@ -142,6 +142,7 @@ Views = collections.namedtuple("Views", "q qd z xc dq qdd dz dxc")
 #: disturbance's packed values
 Params = collections.namedtuple("Params", "nominal friction laws observers p_ref p_dist")
 NROWS = len(ROWS)
+NINTEGRATOR = len(Integrator._fields)
 NCS = 2 * N  # cos and sin per joint
 NWORK = N * (N + 2)
 
@@ -285,8 +286,7 @@ def run(t0, dt, nsteps, ctrl_every, log_every, P_true, event_steps, G_, bounds, 
     tlast[1] = np.nan
     b = Buffers(stack_matrix(N, N), stack_matrix(N, N), stack_zeros(NCS, 1), stack_zeros(NCS, 1),
                 stack_zeros(NWORK, 1), tlast, borrow_all(diag_log), *stack_rows(NROWS, N))
-    it = Integrator(stack_zeros(NX, 1), stack_zeros(NX, 1), stack_zeros(NX, 1), stack_zeros(NX, 1),
-                    stack_zeros(NX, 1))
+    it = Integrator(*stack_rows(NINTEGRATOR, NX))
     for i in range(NX):
         it.x[i] = x0[i]
     x, xt, kk, acc = it.x, it.xt, it.kk, it.acc
