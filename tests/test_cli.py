@@ -25,11 +25,12 @@ def test_scenario_show_then_run_edited_file(tmp_path):
     out = tmp_path / "out"
     res = _cli("run", str(f), "--out", str(out), "--only", "rnftsmc", "--only", "nftsmc")
     assert res.returncode == 0, res.stderr
-    assert "rnftsmc" in res.stdout and "paper" in res.stdout
+    # a 2 s run is not the paper's: no row is compared with Table 1, in the terminal or the file
+    assert "rnftsmc" in res.stdout and "paper" not in res.stdout and "%" not in res.stdout
     t = pd.read_csv(out / "table1.csv")
     assert list(t.columns) == ["controller", "label", "joint", "iae", "itae", "paper_iae", "paper_itae"]
     assert set(t.controller) == {"rnftsmc", "nftsmc"} and set(t.joint) == {1, 2}
-    assert t.loc[t.controller == "nftsmc", "paper_iae"].isna().all()
+    assert t.paper_iae.isna().all() and t.paper_itae.isna().all()
     report = (out / "report.md").read_text()
     assert report.startswith("# Report: sun2022\n")  # not "Reproduction report": the file was edited
     assert "differs from it in" in report and "`plant.events[0].time`" in report and "`simulation.horizon`" in report

@@ -241,6 +241,39 @@ def test_report_of_the_paper_run_has_every_verdict_and_table1(sun2022_run):
     assert "## The singularity of conventional TSMC (Remark 1)" in text
 
 
+
+def test_the_terminal_table_and_table1_csv_compare_with_the_paper_where_the_report_does(sun2022_run):
+    """One rule for report.md, table1.csv and the table printed by run/reproduce: a row has the
+    paper's numbers (and the terminal a percent difference) only while the controller's setup is
+    the paper's. The same results under a scenario that differs in its horizon (part of every
+    controller's setup) have none, and the printed table then has no paper or diff columns."""
+    import dataclasses
+    import tomllib
+
+    from slidingmode.experiment import format_table, table1_rows
+    from slidingmode.scenario import dump_toml, scenario_from_dict
+
+    rows = {(r["controller"], r["joint"]): r for r in table1_rows(sun2022_run)}
+    printed = format_table(list(rows.values())).splitlines()
+    assert printed[0].split() == ["controller", "joint", "IAE", "paper", "diff", "ITAE", "paper", "diff"]
+    for cid, (paper_iae, paper_itae) in TABLE1.items():
+        m = sun2022_run.metrics[cid]
+        for j in range(2):
+            r = rows[cid, j + 1]
+            assert (r["paper_iae"], r["paper_itae"]) == (paper_iae[j], paper_itae[j])
+            pct = f"{100 * (m['iae'][j] - paper_iae[j]) / paper_iae[j]:+.1f}%"
+            assert any(ln.split()[:5] == [cid + "*" * (cid != "rnftsmc"), str(j + 1), f"{m['iae'][j]:.4f}",
+                                          f"{paper_iae[j]:.6g}", pct] for ln in printed), (cid, j, printed)
+    d = tomllib.loads(dump_toml(sun2022_run.scenario))
+    d["simulation"]["horizon"] = 19.0
+    edited = dataclasses.replace(sun2022_run, scenario=scenario_from_dict(d, "edited"))
+    assert "`simulation.horizon`" in render(edited) and "| paper |" not in render(edited)
+    rows = table1_rows(edited)
+    assert rows and all(r["paper_iae"] is None and r["paper_itae"] is None for r in rows)
+    printed = format_table(rows).splitlines()
+    assert printed[0].split() == ["controller", "joint", "IAE", "ITAE"]
+    assert not any("%" in ln for ln in printed), printed
+
 def test_the_theory_runs_share_the_scenarios_loop_and_the_nominal_one_is_undisturbed(sun2022):
     """reproduce compiles one loop: the theory's runs must share the controllers' (a plant
     without disturbance terms has another layout, so another loop, 16-20 s of compile). The

@@ -111,8 +111,13 @@ def _fmt(x) -> str:
 
 
 def table1_rows(run: ScenarioRun) -> list[dict]:
+    """IAE and ITAE per controller and joint, with the paper's Table 1 numbers where the row is
+    compared with them (:func:`slidingmode.report.paper_compared`), else None."""
+    from slidingmode.report import paper_compared
+
     rows = []
     allm = run.metrics
+    compared = paper_compared(run.scenario)
     for spec in run.scenario.controllers:
         if spec.id not in run.results:
             continue
@@ -121,8 +126,8 @@ def table1_rows(run: ScenarioRun) -> list[dict]:
             rows.append({
                 "controller": spec.id, "label": spec.label, "joint": j + 1,
                 "iae": float(m["iae"][j]), "itae": float(m["itae"][j]),
-                "paper_iae": spec.paper_iae[j] if spec.paper_iae else None,
-                "paper_itae": spec.paper_itae[j] if spec.paper_itae else None,
+                "paper_iae": spec.paper_iae[j] if compared[spec.id] and spec.paper_iae else None,
+                "paper_itae": spec.paper_itae[j] if compared[spec.id] and spec.paper_itae else None,
             })
     return rows
 
@@ -151,8 +156,13 @@ def metrics_rows(run: ScenarioRun) -> list[dict]:
 
 
 def format_table(rows: list[dict]) -> str:
-    """Table 1 as text, with the paper's numbers and the percent difference."""
-    lines = [f"{'controller':<16}{'joint':>6}{'IAE':>10}{'paper':>9}{'diff':>8}{'ITAE':>10}{'paper':>9}{'diff':>8}"]
+    """Table 1 as text, with the paper's numbers and the percent difference where a row has them
+    (no such columns when none has: the run is not compared with the paper)."""
+    with_paper = any(r["paper_iae"] is not None or r["paper_itae"] is not None for r in rows)
+    if with_paper:
+        lines = [f"{'controller':<16}{'joint':>6}{'IAE':>10}{'paper':>9}{'diff':>8}{'ITAE':>10}{'paper':>9}{'diff':>8}"]
+    else:
+        lines = [f"{'controller':<16}{'joint':>6}{'IAE':>10}{'ITAE':>10}"]
 
     def pct(a, b):
         return f"{100 * (a - b) / b:+.1f}%" if b else ""
@@ -165,6 +175,9 @@ def format_table(rows: list[dict]) -> str:
             cid += "*"
             if r["controller"] not in recon:
                 recon.append(r["controller"])
+        if not with_paper:
+            lines.append(f"{cid:<16}{r['joint']:>6}{r['iae']:>10.4f}{r['itae']:>10.4f}")
+            continue
         lines.append(
             f"{cid:<16}{r['joint']:>6}{r['iae']:>10.4f}{_fmt(pi):>9}{pct(r['iae'], pi) if pi else '':>8}"
             f"{r['itae']:>10.4f}{_fmt(pt):>9}{pct(r['itae'], pt) if pt else '':>8}"

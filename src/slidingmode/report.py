@@ -241,6 +241,14 @@ def _paper_columns(sc, kind: str, diffs: list[str], spec) -> bool:
     return not setup and not mine
 
 
+def paper_compared(sc) -> dict[str, bool]:
+    """Per controller id of ``sc``: whether its row is compared with the paper's Table 1 (the
+    report's, table1.csv's and the terminal's one rule): it has the paper's numbers, and neither
+    the scenario's setup (plant, reference, horizon, ...) nor the controller differs from the paper's."""
+    kind, diffs = provenance(sc)
+    return {spec.id: _paper_columns(sc, kind, diffs, spec) for spec in sc.controllers}
+
+
 def render(run, truns: dict | None = None, command: str = "") -> str:
     """The whole report as Markdown."""
     sc = run.scenario
@@ -261,7 +269,7 @@ def render(run, truns: dict | None = None, command: str = "") -> str:
     if command:
         lines += ["", f"Made by `{command}`."]
     lines.append("")
-    compared = {spec.id: _paper_columns(sc, kind, diffs, spec) for spec in sc.controllers}
+    compared = paper_compared(sc)
     with_paper = any(compared.values())
     lines += ["## IAE and ITAE" + (" against Table 1 of the paper" if with_paper else ""), ""]
     if with_paper:
