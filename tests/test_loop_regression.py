@@ -181,3 +181,76 @@ def test_loop_transforms_once_is_scoped_to_the_loop_it_compiles(monkeypatch):
         raise RuntimeError("inside")
     assert (codegen.create_pass_builder, codegen.CPUCodeLibrary.finalize,
             codegen.CPUCodeLibrary.add_llvm_module) == before
+
+
+_ALLOCATING_LAW = '''
+import numpy as np
+
+from slidingmode.control.base import ControlLaw
+from slidingmode.kernels import kernel
+from slidingmode.params import Param
+
+
+@kernel
+def pd_law(t, x, g, state, out):
+    for i in range(x.q.shape[0]):
+        e = x.q[i] - x.qr[i]
+        out.s[i] = e
+        out.u[i] = x.qddr[i] - g.kp[i] * e - g.kd[i] * (x.qd[i] - x.qdr[i])
+
+
+@kernel
+def pd_law_allocating(t, x, g, state, out):
+    e = np.empty(x.q.shape[0])  # an allocation: the loop needs numba's runtime
+    for i in range(e.shape[0]):
+        e[i] = x.q[i] - x.qr[i]
+        out.s[i] = e[i]
+        out.u[i] = x.qddr[i] - g.kp[i] * e[i] - g.kd[i] * (x.qd[i] - x.qdr[i])
+
+
+class PD(ControlLaw):
+    id = "pd_test"
+    title = "PD"
+    source = "a test"
+    kernel = pd_law
+    params = (Param("kp", constraint="> 0", tune=False), Param("kd", constraint="> 0", tune=False))
+
+
+class AllocatingPD(PD):
+    id = "pd_alloc_test"
+    kernel = pd_law_allocating
+'''
+
+
+def test_numba_runtime_only_in_loops_whose_kernels_may_allocate(sun2022, tmp_path, monkeypatch):
+    """A loop of the package's own non-allocating kernels is compiled without numba's runtime
+    (reference counting: compile time only); one with a kernel declared ``allocates=True`` (the
+    chain's) or with a user's code keeps it, so a user's kernel that allocates compiles and runs,
+    with the results of its twin that does not."""
+    from slidingmode.simulation import Loop
+    from slidingmode.simulation.compose import loop_source, needs_runtime
+
+    spec = sun2022.controller("rnftsmc")
+    paper = Loop.of(sun2022.plant, sun2022.nominal, spec.controller, sun2022.reference, spec.observer)
+    assert not needs_runtime(paper)
+    assert "\nRUNTIME = False " in loop_source(paper)[1]
+    (tmp_path / "alloc_law.py").write_text(_ALLOCATING_LAW)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    import alloc_law
+
+    runs = []
+    gains = {"kp": (100.0, 100.0), "kd": (20.0, 20.0)}
+    for law in (alloc_law.PD(**gains), alloc_law.AllocatingPD(**gains)):
+        loop = Loop.of(sun2022.plant, sun2022.nominal, law, sun2022.reference, None)
+        assert needs_runtime(loop), "a user's code may allocate"
+        runs.append(simulate(sun2022.plant, sun2022.nominal, law, sun2022.reference, q0=sun2022.q0, qd0=sun2022.qd0,
+                             horizon=0.05, options=SimOptions(log_interval=1e-3)))
+    assert np.array_equal(runs[0].q, runs[1].q) and np.isfinite(runs[0].q).all()
+    pytest.importorskip("pinocchio")
+    from slidingmode.scenario import load_scenario
+
+    panda = load_scenario("panda")
+    spec = panda.controller("rnftsmc")
+    chain = Loop.of(panda.plant, panda.nominal, spec.controller, panda.reference, spec.observer)
+    assert needs_runtime(chain), "the chain's kernels allocate scratch arrays"
+    assert "\nRUNTIME = True " in loop_source(chain)[1]

@@ -26,17 +26,26 @@ from numba.extending import intrinsic, overload, register_jitable
 #: every function decorated with :func:`kernel`, so the loop's cache key can find the modules
 #: whose code a loop compiles (see :mod:`slidingmode.simulation.compose`)
 KERNELS: set = set()
+#: the kernels declared with ``allocates=True``: a loop that compiles one keeps numba's runtime
+ALLOCATING: set = set()
 
 
-def kernel(fn=None, /):
+def kernel(fn=None, /, *, allocates: bool = False):
     """Declare ``fn`` a kernel: compiled into (and inlined by LLVM in) any compiled caller, plain
-    Python when called from Python. Usable as ``@kernel``."""
+    Python when called from Python. Usable as ``@kernel`` or ``@kernel(allocates=True)``.
+
+    ``allocates``: the kernel creates arrays (``np.empty``, an array expression). A loop made of
+    the package's own kernels is compiled without numba's runtime (no reference counting to
+    generate, a tenth of its compile time), which cannot allocate; a loop that compiles a kernel
+    declared this way, or any code from outside the package (a user's module), keeps it."""
 
     def wrap(f):
         # compiled without the CPython and C-function wrappers a top-level jit function needs (a
         # large part of a small function's compile time); callers are always compiled code
         register_jitable(forceinline=True, no_cfunc_wrapper=True)(f)
         KERNELS.add(f)
+        if allocates:
+            ALLOCATING.add(f)
         return f
 
     return wrap if fn is None else wrap(fn)
@@ -99,4 +108,4 @@ def sig(x, a):
     return powabs(x, a) * sgn(x)
 
 
-__all__ = ["KERNELS", "compiled", "kernel", "power", "powabs", "sgn", "sig"]
+__all__ = ["ALLOCATING", "KERNELS", "compiled", "kernel", "power", "powabs", "sgn", "sig"]

@@ -132,7 +132,7 @@ def jacobi_eigmin(M, A):
     return lo
 
 
-@kernel
+@kernel(allocates=True)  # the Cholesky factor's scratch for n > 2
 def forward_solve(M, h, taud, fr, qdd):
     """Eq (1) for the acceleration: ``M qdd = taud - h - fr`` (``h = C qd + G``, ``taud`` the control
     torque plus the disturbance, ``fr`` friction); ``h`` is overwritten with the right-hand side.

@@ -219,7 +219,7 @@ def _rotate3(R, i, A, out, add):
             out[r, c] = out[r, c] + v if add else v
 
 
-@kernel
+@kernel(allocates=True)  # scratch arrays of n rows
 def chain_mass_matrix(p, n, R, P, M):
     """``M(q)`` by the composite-rigid-body algorithm (CRBA; Featherstone 2008, Table 6.2) on the
     transforms ``R, P``, plus each joint's armature. The composite inertias are kept as rigid
@@ -266,7 +266,7 @@ def chain_mass_matrix(p, n, R, P, M):
             M[j - 1, i] = M[i, j - 1]
 
 
-@kernel
+@kernel(allocates=True)  # scratch arrays of n rows
 def chain_dynamics(q, cs, qd, p, M, h):
     """Fill ``M = M(q)`` (CRBA) and ``h = C(q, qd) qd + G(q)`` (one RNEA pass with ``qdd = 0``)
     of the chain packed in ``p``: what a controller's nominal model provides."""
@@ -343,7 +343,7 @@ def _inertia_to_parent(R, P, i, Ia, out, S3):
         out[2, k] += A[2, k] - T3[2, k] + (px * B[k, 1] - py * B[k, 0])
 
 
-@kernel
+@kernel(allocates=True)  # scratch arrays of n rows
 def chain_forward(q, cs, qd, taud, fr, p, M, h, qdd):
     """Forward dynamics of the true plant by the articulated-body algorithm (ABA; Featherstone
     2008, Table 7.1): ``qdd`` under the joint torque ``taud - fr`` (control plus disturbance,

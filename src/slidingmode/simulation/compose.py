@@ -43,7 +43,7 @@ from numba.core.dispatcher import Dispatcher
 
 from slidingmode.errors import OutputError, ParameterError
 from slidingmode.io import cache_root, private_folder
-from slidingmode.kernels import KERNELS
+from slidingmode.kernels import ALLOCATING, KERNELS
 from slidingmode.params import Component, _builtin
 from slidingmode.simulation import _optimize
 
@@ -434,6 +434,7 @@ def slots_source(loop: Loop) -> str:
         f"LAYOUT_DISTURBANCE = {tuple(layouts['disturbance'])!r}  # see slidingmode.plants.disturbance.sinusoid_sum",
         f"LAW_TORQUE = {law_torque!r}  # per law: it writes the torque itself",
         f"OBS_ACCEL = {obs_accel!r}  # per observer: its estimate is an acceleration (the loop applies M0)",
+        f"RUNTIME = {needs_runtime(loop)}  # numba's runtime: a kernel allocates, or code from outside the package",
         "",
         *gains_src,
     ]
@@ -490,11 +491,12 @@ def _wanted(module_name: str) -> bool:
         sys.modules[module_name], "__file__", None) is not None
 
 
-def dependency_digest(source: str, roots: tuple) -> str:
-    """A hash of the source files of every module whose code the loop compiles: the modules of
-    ``roots`` and of every function, dispatcher, intrinsic or module their code refers to,
-    recursively (numba's, NumPy's and the standard library's are covered by their versions)."""
+def _reached(roots) -> tuple[set[str], list]:
+    """The modules and the functions whose code the loop compiles: ``roots`` and every function,
+    dispatcher, intrinsic or module their code refers to, recursively (numba's, NumPy's and the
+    standard library's modules left out: their versions cover them)."""
     modules: set[str] = set()
+    functions: list = []
     seen: set[int] = set()
     stack = list(roots)
     while stack:
@@ -519,6 +521,7 @@ def dependency_digest(source: str, roots: tuple) -> str:
             continue
         if not inspect.isfunction(obj):
             continue
+        functions.append(obj)
         if _wanted(obj.__module__):
             modules.add(obj.__module__)
         g = obj.__globals__
@@ -533,11 +536,32 @@ def dependency_digest(source: str, roots: tuple) -> str:
                         a = getattr(v, attr, None)
                         if a is not None and (inspect.isfunction(a) or isinstance(a, Dispatcher)):
                             stack.append(a)
+    return modules, functions
+
+
+def dependency_digest(source: str, roots: tuple) -> str:
+    """A hash of the source files of every module whose code the loop compiles (:func:`_reached`
+    from ``roots``)."""
     h = hashlib.sha256()
-    for name in sorted(modules):
+    for name in sorted(_reached(roots)[0]):
         h.update(name.encode())
         h.update(Path(sys.modules[name].__file__).read_bytes())
     return h.hexdigest()
+
+
+def needs_runtime(loop: Loop) -> bool:
+    """Whether ``loop`` is compiled with numba's runtime (reference counting, allocation): when
+    it compiles a kernel declared ``allocates=True`` or any function from outside this package
+    (a user's code, which may allocate). Without it, numba generates no incref and decref of
+    the arrays in every named tuple passed and copied (a tenth of the compile), and cannot
+    compile an allocation."""
+    for fn in _reached(tuple(_imported_objects(loop)))[1]:
+        if fn in ALLOCATING:
+            return True
+        top = fn.__module__.split(".")[0] if isinstance(fn.__module__, str) else ""
+        if top != "slidingmode" and top not in _SKIP:
+            return True
+    return False
 
 
 def _code_names(code) -> set[str]:

@@ -74,6 +74,7 @@ LAYOUT_REFERENCE = (2, 2, 0, 1, 2, 0, 1, 0, 0, 0, 0)  # see slidingmode.referenc
 LAYOUT_DISTURBANCE = (3, 2, 0, 1, 1, 0, 1, 1)  # see slidingmode.plants.disturbance.sinusoid_sum
 LAW_TORQUE = (False,)  # per law: it writes the torque itself
 OBS_ACCEL = (False, False)  # per observer: its estimate is an acceleration (the loop applies M0)
+RUNTIME = False  # numba's runtime: a kernel allocates, or code from outside the package
 
 TwoLinkArmGains = TwoLinkArm.Gains
 
@@ -259,8 +260,12 @@ def log_row(k, t, x, v, b, L_t, L_x, L_sig):
 
 # nogil: it touches no Python object, so other threads (a study's heartbeats, a Ctrl-C) run meanwhile;
 # error_model="numpy": a division by zero gives inf or NaN (which the divergence check reports) with
-# no exception path compiled into every division
-@njit(cache=True, nogil=True, error_model="numpy")
+# no exception path compiled into every division; _nrt: numba's runtime only where a kernel needs
+# it (RUNTIME, see compose.needs_runtime). Every array of the loop is an argument of run (alive
+# for the call) or on its stack (no memory-info pointer), so without the runtime nothing changes
+# but the compile: numba generates no incref and decref of each array of each named tuple at
+# every call and copy (code LLVM then removes), a tenth of the loop's compile time
+@njit(cache=True, nogil=True, error_model="numpy", _nrt=RUNTIME)
 def run(t0, dt, nsteps, ctrl_every, log_every, P_true, event_steps, G_, bounds, knobs, stop, x0, L_t, L_x, L_sig,
         diag, diag_log, law, obs):
     """Integrate the closed loop with fixed steps (RK4 or Euler, as compiled) from ``x0`` (``NX``
