@@ -227,7 +227,7 @@ def test_numba_runtime_only_in_loops_whose_kernels_may_allocate(sun2022, tmp_pat
     (reference counting: compile time only); one with a kernel declared ``allocates=True`` (the
     chain's) or with a user's code keeps it, so a user's kernel that allocates compiles and runs,
     with the results of its twin that does not."""
-    from slidingmode.simulation import Loop
+    from slidingmode.simulation import Job, Loop, shared_loops, simulate_many
     from slidingmode.simulation.compose import loop_source, needs_runtime
 
     spec = sun2022.controller("rnftsmc")
@@ -238,13 +238,12 @@ def test_numba_runtime_only_in_loops_whose_kernels_may_allocate(sun2022, tmp_pat
     monkeypatch.syspath_prepend(str(tmp_path))
     import alloc_law
 
-    runs = []
     gains = {"kp": (100.0, 100.0), "kd": (20.0, 20.0)}
-    for law in (alloc_law.PD(**gains), alloc_law.AllocatingPD(**gains)):
-        loop = Loop.of(sun2022.plant, sun2022.nominal, law, sun2022.reference, None)
-        assert needs_runtime(loop), "a user's code may allocate"
-        runs.append(simulate(sun2022.plant, sun2022.nominal, law, sun2022.reference, q0=sun2022.q0, qd0=sun2022.qd0,
-                             horizon=0.05, options=SimOptions(log_interval=1e-3)))
+    jobs = [Job(sun2022.plant, sun2022.nominal, law, sun2022.reference, sun2022.q0, sun2022.qd0, 0.05,
+                options=SimOptions(log_interval=1e-3)) for law in (alloc_law.PD(**gains), alloc_law.AllocatingPD(**gains))]
+    (loop,) = set(shared_loops(jobs))  # both laws in one compiled loop
+    assert needs_runtime(loop), "a user's code may allocate"
+    runs = simulate_many(jobs, workers=1)
     assert np.array_equal(runs[0].q, runs[1].q) and np.isfinite(runs[0].q).all()
     pytest.importorskip("pinocchio")
     from slidingmode.scenario import load_scenario
