@@ -135,8 +135,7 @@ def test_stack_rows_are_separate_zeroed_buffers():
 
 def test_loop_transforms_once_is_scoped_to_the_loop_it_compiles(monkeypatch):
     """While a generated loop compiles, every library but the top-level one is built without loop
-    unrolling, interleaving and vectorization (they happen once, after inlining) and without
-    numba's function-level round of passes (the module pipeline still runs); the hooks exist
+    unrolling, interleaving and vectorization (they happen once, after inlining); the hooks exist
     on the installed numba (else the loop would compile slower without a word), numba is given
     back its own functions afterwards, also after an error, and the results do not change."""
     import llvmlite.binding as llvm
@@ -147,22 +146,9 @@ def test_loop_transforms_once_is_scoped_to_the_loop_it_compiles(monkeypatch):
     from slidingmode.simulation import _optimize
 
     assert _optimize._hooks() is not None, "this numba lacks the hooks: generated loops compile without the change"
-    numba_functions = ("finalize", "add_llvm_module", "_optimize_functions")
-
-    def current():
-        return (codegen.create_pass_builder, *(getattr(codegen.CPUCodeLibrary, m) for m in numba_functions))
-
+    before = (codegen.create_pass_builder, codegen.CPUCodeLibrary.finalize, codegen.CPUCodeLibrary.add_llvm_module)
     seen = []
     create = llvm.create_pass_builder
-    function_rounds = []
-    optimize_functions = codegen.CPUCodeLibrary._optimize_functions
-
-    def counted(self, ll_module):  # numba's round of function passes, where it really runs
-        function_rounds.append(self.name)
-        return optimize_functions(self, ll_module)
-
-    monkeypatch.setattr(codegen.CPUCodeLibrary, "_optimize_functions", counted)
-    before = current()
 
     def spy(tm, pto):
         library = getattr(_optimize._current, "library", None)
@@ -189,11 +175,12 @@ def test_loop_transforms_once_is_scoped_to_the_loop_it_compiles(monkeypatch):
     top_passes = [s for s in seen if s[0] == run.__qualname__]
     assert kernel_passes and all(not u and not v for _, u, v in kernel_passes)
     assert top_passes and any(u for _, u, v in top_passes)
-    assert run.__qualname__ in function_rounds and scaled_sum.__qualname__ not in function_rounds
-    assert current() == before
+    assert (codegen.create_pass_builder, codegen.CPUCodeLibrary.finalize,
+            codegen.CPUCodeLibrary.add_llvm_module) == before
     with pytest.raises(RuntimeError, match="inside"), _optimize.loop_transforms_once("run"):
         raise RuntimeError("inside")
-    assert current() == before
+    assert (codegen.create_pass_builder, codegen.CPUCodeLibrary.finalize,
+            codegen.CPUCodeLibrary.add_llvm_module) == before
 
 
 _ALLOCATING_LAW = '''

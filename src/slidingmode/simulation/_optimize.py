@@ -7,15 +7,11 @@ unknown trip count, so the first pipeline unrolls them with run-time remainders 
 them with masked tails; once inlined, the trip count is a constant of the generated loop, but
 those shapes stay, and the signals they touch are kept in memory instead of registers.
 
-:func:`loop_transforms_once` scopes two changes to numba's compile for as long as a generated
-loop compiles. Every library but the top-level one (``run``) gets LLVM's pipeline at the same
+:func:`loop_transforms_once` scopes one change to numba's compile for as long as a generated
+loop compiles: every library but the top-level one (``run``) gets LLVM's pipeline at the same
 level without loop unrolling, interleaving and vectorization, so those transformations happen
-once, in the top-level function, where the trip counts are known. And of numba's three rounds
-of passes per library (function passes on each function, then a cheap and a full module
-pipeline), a kernel's library skips the first: it is optimized again once inlined, and the
-top-level library gets all three (a tenth less compile time for the same run time). The machine
-code differs, the results do not (none of these passes reorders floating-point arithmetic). The
-change is
+once, in the top-level function, where the trip counts are known. The machine code differs,
+the results do not (none of these passes reorders floating-point arithmetic). The change is
 made under numba's global compiler lock, which every numba compilation in the process holds,
 and undone before the lock is released: the user's own numba code, compiled before, after or
 meanwhile in another thread, is compiled as numba always does. If this numba or llvmlite does
@@ -29,8 +25,6 @@ import functools
 import threading
 
 _current = threading.local()  # the library whose passes are being built, per thread
-#: the code library's methods run with the library recorded as the one whose passes are built
-_WRAPPED = ("finalize", "add_llvm_module")
 #: the pipeline tuning options of every library but the top-level one (LLVM's names)
 KERNEL_TUNING = {"loop_unrolling": False, "loop_interleaving": False, "loop_vectorization": False,
                  "slp_vectorization": False}
@@ -46,7 +40,7 @@ def _hooks():
         return None
     lib = getattr(codegen, "CPUCodeLibrary", None)
     if (lib is None or not callable(getattr(codegen, "create_pass_builder", None))
-            or not all(callable(getattr(lib, m, None)) for m in (*_WRAPPED, "_optimize_functions"))
+            or not all(callable(getattr(lib, m, None)) for m in ("finalize", "add_llvm_module"))
             or not callable(getattr(llvm, "create_pipeline_tuning_options", None))):
         return None
     pto = llvm.create_pipeline_tuning_options()
@@ -58,7 +52,7 @@ def _hooks():
 def pipeline() -> str:
     """What a generated loop is compiled with, for its cache key: the kernels' tuning, or
     numba's own pipeline where the hooks are missing."""
-    return repr((sorted(KERNEL_TUNING.items()), "kernels: module passes only")) if _hooks() is not None else "numba"
+    return repr(sorted(KERNEL_TUNING.items())) if _hooks() is not None else "numba"
 
 
 def _in_library(method):
@@ -98,26 +92,16 @@ def loop_transforms_once(top: str = "run"):
             setattr(pto, name, value)
         return llvm.create_pass_builder(tm, pto)
 
-    function_passes = lib._optimize_functions
-
-    def optimize_functions(self, ll_module):
-        layout = getattr(self._codegen, "_data_layout", None)
-        if self.name == top or layout is None:
-            return function_passes(self, ll_module)
-        ll_module.data_layout = layout  # what numba's round sets before its passes; the module passes follow
-
-    replaced = {m: _in_library(getattr(lib, m)) for m in _WRAPPED}
-    replaced["_optimize_functions"] = optimize_functions
     with global_compiler_lock:
-        saved = {m: lib.__dict__[m] for m in replaced if m in lib.__dict__}
+        saved = {m: lib.__dict__[m] for m in ("finalize", "add_llvm_module") if m in lib.__dict__}
         try:
-            for m, f in replaced.items():
-                setattr(lib, m, f)
+            for m in ("finalize", "add_llvm_module"):
+                setattr(lib, m, _in_library(getattr(lib, m)))
             codegen.create_pass_builder = create_pass_builder
             yield
         finally:
             codegen.create_pass_builder = create
-            for m in replaced:
+            for m in ("finalize", "add_llvm_module"):
                 if m in saved:
                     setattr(lib, m, saved[m])
                 else:
