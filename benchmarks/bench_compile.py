@@ -18,7 +18,12 @@ Cases (each compiles every distinct loop it needs, as the first run would, with 
 Times are the interpreter's whole process minus its start-up (an empty ``python -c pass``), so
 they include importing the package. Repeat and take the minimum: the machines are shared.
 
-    python benchmarks/bench_compile.py [--repeat 3] [--only snippet,user] [--json]
+``--against TREE`` compares this tree's cold compiles with another checkout's (``TREE/src`` first
+on the path; ``git worktree add /tmp/before HEAD~1`` makes one), case by case, the two run one
+after the other in every round, with the child processes' CPU seconds beside the wall time: a
+change's effect on compile time when the host's speed moves by more than the change.
+
+    python benchmarks/bench_compile.py [--repeat 3] [--only snippet,user] [--against TREE] [--json]
 """
 
 from __future__ import annotations
@@ -26,6 +31,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -84,27 +90,61 @@ CASES = {
 }
 
 
-def _env(cache: str) -> dict:
+def _env(cache: str, src: Path = ROOT / "src") -> dict:
     env = dict(os.environ, SLIDINGMODE_CACHE_DIR=cache)
-    env["PYTHONPATH"] = os.pathsep.join([str(ROOT / "src"), *filter(None, [env.get("PYTHONPATH")])])
+    env["PYTHONPATH"] = os.pathsep.join([str(src), *filter(None, [env.get("PYTHONPATH")])])
     return env
 
 
-def _timed(code: str, env: dict) -> float:
-    t = time.perf_counter()
+def _cpu() -> float:
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
+def _timed(code: str, env: dict, cpu: list | None = None) -> float:
+    """Wall seconds of ``python -c code``; its CPU seconds appended to ``cpu`` if given."""
+    t, c = time.perf_counter(), _cpu()
     subprocess.run([sys.executable, "-c", code], check=True, env=env, stdout=subprocess.DEVNULL)
+    if cpu is not None:
+        cpu.append(_cpu() - c)
     return time.perf_counter() - t
 
 
-def measure(name: str, startup: float) -> dict:
-    """Cold and warm seconds of case ``name`` (each in a fresh process; cold with an empty cache)."""
+def measure(name: str, startup: float, src: Path = ROOT / "src") -> dict:
+    """Cold and warm seconds of case ``name`` (each in a fresh process; cold with an empty cache),
+    and the cold compile's CPU seconds, with the package from ``src``."""
     with tempfile.TemporaryDirectory(prefix="bench-compile-") as cache:
-        env = _env(cache)
+        env = _env(cache, src)
         if name == "monolith":  # numba's cache for it goes to the empty folder too: always cold
             return {"cold": _timed(_MONO.format(bench=str(HERE)), dict(env, NUMBA_CACHE_DIR=cache)) - startup}
-        cold = _timed(CASES[name], env) - startup
+        cpu: list[float] = []
+        cold = _timed(CASES[name], env, cpu) - startup
         warm = _timed(CASES[name], env) - startup
-    return {"cold": cold, "warm": warm}
+    return {"cold": cold, "warm": warm, "cold_cpu": cpu[0]}
+
+
+def compare(names: list[str], other: Path, repeat: int, startup: float, as_json: bool) -> None:
+    """Cold compiles of this tree and of ``other`` (a checkout), alternating within every round."""
+    src = other / "src"
+    if not (src / "slidingmode").is_dir():
+        raise SystemExit(f"--against: {other} has no src/slidingmode (give a checkout's root)")
+    rows: dict[tuple[str, str], list[dict]] = {(n, t): [] for n in names for t in ("this", "against")}
+    for _ in range(repeat):
+        for n in names:
+            rows[n, "this"].append(measure(n, startup))
+            rows[n, "against"].append(measure(n, startup, src))
+    best = {k: {m: min(r[m] for r in rs) for m in ("cold", "cold_cpu")} for k, rs in rows.items()}
+    if as_json:
+        print(json.dumps({"repeat": repeat, "against": str(other),
+                          "seconds": {f"{n}/{t}": b for (n, t), b in best.items()}}, indent=2))
+        return
+    print(f"cold compile, this tree against {other} (minimum of {repeat}, alternating; wall with the "
+          "interpreter's start-up subtracted, and CPU)")
+    print(f"{'case':<10} {'this':>7} {'against':>8} {'ratio':>6} {'cpu this':>9} {'cpu against':>12} {'ratio':>6}")
+    for n in names:
+        a, b = best[n, "this"], best[n, "against"]
+        print(f"{n:<10} {a['cold']:7.2f} {b['cold']:8.2f} {a['cold'] / b['cold']:6.2f} {a['cold_cpu']:9.2f} "
+              f"{b['cold_cpu']:12.2f} {a['cold_cpu'] / b['cold_cpu']:6.2f}")
 
 
 def main() -> None:
@@ -112,17 +152,22 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=3, help="rounds (the minimum of each is reported)")
     ap.add_argument("--only", default=",".join(CASES), help="comma-separated cases (default: all)")
     ap.add_argument("--json", action="store_true", help="print the results as JSON")
+    ap.add_argument("--against", type=Path, metavar="TREE",
+                    help="compare with another checkout's cold compiles instead of the monolith")
     args = ap.parse_args()
     names = [n.strip() for n in args.only.split(",") if n.strip()]
     unknown = sorted(set(names) - set(CASES))
     if unknown:
         ap.error(f"unknown case(s) {', '.join(unknown)}; choose from {', '.join(CASES)}")
     startup = min(_timed("pass", dict(os.environ)) for _ in range(3))
+    if args.against is not None:
+        compare(names, args.against.resolve(), args.repeat, startup, args.json)
+        return
     rows: dict[str, list[dict]] = {n: [] for n in ["monolith", *names]}
     for _ in range(args.repeat):  # rounds interleave the cases, so a busy minute hits them all
         for n in rows:
             rows[n].append(measure(n, startup))
-    best = {n: {k: min(r[k] for r in rs) for k in rs[0]} for n, rs in rows.items()}
+    best = {n: {k: min(r[k] for r in rs) for k in ("cold", "warm") if k in rs[0]} for n, rs in rows.items()}
     mono = best["monolith"]["cold"]
     if args.json:
         print(json.dumps({"repeat": args.repeat, "seconds": best, "cold_over_monolith":
