@@ -25,6 +25,8 @@ import functools
 import threading
 
 _current = threading.local()  # the library whose passes are being built, per thread
+#: the code library's methods that build passes, run with the library recorded in ``_current``
+_WRAPPED = ("finalize", "add_llvm_module")
 #: the pipeline tuning options of every library but the top-level one (LLVM's names)
 KERNEL_TUNING = {"loop_unrolling": False, "loop_interleaving": False, "loop_vectorization": False,
                  "slp_vectorization": False}
@@ -40,7 +42,7 @@ def _hooks():
         return None
     lib = getattr(codegen, "CPUCodeLibrary", None)
     if (lib is None or not callable(getattr(codegen, "create_pass_builder", None))
-            or not all(callable(getattr(lib, m, None)) for m in ("finalize", "add_llvm_module"))
+            or not all(callable(getattr(lib, m, None)) for m in _WRAPPED)
             or not callable(getattr(llvm, "create_pipeline_tuning_options", None))):
         return None
     pto = llvm.create_pipeline_tuning_options()
@@ -93,15 +95,15 @@ def loop_transforms_once(top: str = "run"):
         return llvm.create_pass_builder(tm, pto)
 
     with global_compiler_lock:
-        saved = {m: lib.__dict__[m] for m in ("finalize", "add_llvm_module") if m in lib.__dict__}
+        saved = {m: lib.__dict__[m] for m in _WRAPPED if m in lib.__dict__}
         try:
-            for m in ("finalize", "add_llvm_module"):
+            for m in _WRAPPED:
                 setattr(lib, m, _in_library(getattr(lib, m)))
             codegen.create_pass_builder = create_pass_builder
             yield
         finally:
             codegen.create_pass_builder = create
-            for m in ("finalize", "add_llvm_module"):
+            for m in _WRAPPED:
                 if m in saved:
                     setattr(lib, m, saved[m])
                 else:
