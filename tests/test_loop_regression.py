@@ -223,10 +223,10 @@ class AllocatingPD(PD):
 
 
 def test_numba_runtime_only_in_loops_whose_kernels_may_allocate(sun2022, tmp_path, monkeypatch):
-    """A loop of the package's own non-allocating kernels is compiled without numba's runtime
-    (reference counting: compile time only); one with a kernel declared ``allocates=True`` (the
-    chain's) or with a user's code keeps it, so a user's kernel that allocates compiles and runs,
-    with the results of its twin that does not."""
+    """A loop of the package's own kernels, which never allocate, is compiled without numba's
+    runtime (reference counting: compile time only), the URDF chain's included (its work space
+    is ``scratch``); one with a user's code keeps it, so a user's kernel that allocates compiles
+    and runs, with the results of its twin that does not."""
     from slidingmode.simulation import Job, Loop, shared_loops, simulate_many
     from slidingmode.simulation.compose import loop_source, needs_runtime
 
@@ -251,5 +251,75 @@ def test_numba_runtime_only_in_loops_whose_kernels_may_allocate(sun2022, tmp_pat
     panda = load_scenario("panda")
     spec = panda.controller("rnftsmc")
     chain = Loop.of(panda.plant, panda.nominal, spec.controller, panda.reference, spec.observer)
-    assert needs_runtime(chain), "the chain's kernels allocate scratch arrays"
-    assert "\nRUNTIME = True " in loop_source(chain)[1]
+    assert not needs_runtime(chain)
+    assert "\nRUNTIME = False " in loop_source(chain)[1]
+
+
+def test_scratch_is_zeroed_stack_memory_of_run_time_size_released_on_return():
+    """``kernels.scratch``: compiled, zeros of a shape known only at run time, C-ordered, each
+    call a buffer of its own, and stack memory released when the kernel returns (a million
+    calls of 160 kB each would overflow any stack otherwise); from Python, ``np.zeros``."""
+    from numba import njit
+
+    from slidingmode.kernels import kernel, scratch
+
+    @kernel
+    def fill(n, out):
+        a = scratch((n, 3))
+        b = scratch(n)
+        c = scratch((2, n, 3))
+        for i in range(n):
+            for j in range(3):
+                a[i, j] = 3 * i + j
+                c[1, i, j] = a[i, j] + b[i] + c[0, i, j]
+        for i in range(n):
+            out[i] = a[i, 2] + c[1, i, 1]
+        return a.shape[0] * 100 + c.strides[0] // 8 + a.strides[1] // 8 * 1000
+
+    @njit
+    def many(n, calls, out):
+        code = 0
+        for _ in range(calls):
+            code = fill(n, out)
+        return code
+
+    expected = np.array([6.0 * i + 3.0 for i in range(5)])
+    out = np.zeros(5)
+    assert many(5, 3, out) == 1000 + 500 + 15 and np.array_equal(out, expected)
+    out_py = np.zeros(5)
+    fill(5, out_py)
+    assert np.array_equal(out_py, expected)
+    assert isinstance(scratch((2, 3)), np.ndarray) and not scratch((2, 3)).any()
+    big = np.zeros(2000)
+    assert many(2000, 1_000_000 // 100, big) == 1000 + 200_000 + 6000  # 10^4 calls of 160 kB: 1.6 GB if kept
+    assert big[-1] == 6.0 * 1999 + 3.0
+
+
+def test_the_packages_kernels_do_not_allocate():
+    """No kernel of the package calls an allocating NumPy function or ``.copy()`` (work space is
+    ``scratch``): the loops of the package's kernels compile without numba's runtime, which
+    could not compile an allocation (a kernel reached by no test's loop would fail in a user's)."""
+    import ast
+    import inspect
+    import textwrap
+
+    import slidingmode.control
+    import slidingmode.observers
+    import slidingmode.plants
+    import slidingmode.reference  # noqa: F401  (the modules that define kernels)
+    from slidingmode.kernels import KERNELS
+
+    allocating = {"empty", "zeros", "ones", "full", "array", "copy", "empty_like", "zeros_like", "ones_like",
+                  "full_like", "arange", "linspace", "concatenate", "stack", "dot", "outer", "eye", "identity"}
+    found = []
+    ours = [fn for fn in KERNELS if fn.__module__.startswith("slidingmode.")]
+    assert len(ours) > 50
+    for fn in ours:
+        tree = ast.parse(textwrap.dedent(inspect.getsource(fn)))
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute):
+                f = node.func
+                if (isinstance(f.value, ast.Name) and f.value.id in ("np", "numpy") and f.attr in allocating) \
+                        or f.attr == "copy":
+                    found.append(f"{fn.__module__}.{fn.__qualname__}: {ast.unparse(node)}")
+    assert not found, found

@@ -8,47 +8,41 @@ the two agree.
 
 Rules for kernel bodies (numba's nopython mode): scalars, NumPy arrays and the named tuples the
 loop passes in; loops over ``range(x.shape[0])``; no allocation in the hot path (no ``np.empty``,
-no array expressions such as ``a + b``, no slicing assignment ``a[:] = b``: write loops); no
-Python objects. Write each equation once, with its number and source in the docstring.
+no array expressions such as ``a + b``, no slicing assignment ``a[:] = b``: write loops; work
+space comes from :func:`scratch`); no Python objects. Write each equation once, with its number
+and source in the docstring.
 
 The helpers below (:func:`sgn`, :func:`powabs`, :func:`sig`) are kernels too.
 """
 
 from __future__ import annotations
 
-from functools import cache
+from functools import cache, reduce
 
+import numpy as np
 from llvmlite import ir
 from numba import njit, types
 from numba.core import cgutils
-from numba.extending import intrinsic, overload, register_jitable
+from numba.extending import intrinsic, lower_builtin, overload, register_jitable, type_callable
 
 #: every function decorated with :func:`kernel`, so the loop's cache key can find the modules
 #: whose code a loop compiles (see :mod:`slidingmode.simulation.compose`)
 KERNELS: set = set()
-#: the kernels declared with ``allocates=True``: a loop that compiles one keeps numba's runtime
-ALLOCATING: set = set()
 
 
-def kernel(fn=None, /, *, allocates: bool = False):
+def kernel(fn):
     """Declare ``fn`` a kernel: compiled into (and inlined by LLVM in) any compiled caller, plain
-    Python when called from Python. Usable as ``@kernel`` or ``@kernel(allocates=True)``.
+    Python when called from Python.
 
-    ``allocates``: the kernel creates arrays (``np.empty``, an array expression). A loop made of
-    the package's own kernels is compiled without numba's runtime (no reference counting to
-    generate, a tenth of its compile time), which cannot allocate; a loop that compiles a kernel
-    declared this way, or any code from outside the package (a user's module), keeps it."""
-
-    def wrap(f):
-        # compiled without the CPython and C-function wrappers a top-level jit function needs (a
-        # large part of a small function's compile time); callers are always compiled code
-        register_jitable(forceinline=True, no_cfunc_wrapper=True)(f)
-        KERNELS.add(f)
-        if allocates:
-            ALLOCATING.add(f)
-        return f
-
-    return wrap if fn is None else wrap(fn)
+    The package's kernels never allocate (work space comes from :func:`scratch`), so a loop made
+    of them is compiled without numba's runtime (no reference counting to generate, a tenth of
+    its compile time); a loop that compiles any code from outside the package (a user's module,
+    whose kernels may allocate) keeps it."""
+    # compiled without the CPython and C-function wrappers a top-level jit function needs (a
+    # large part of a small function's compile time); callers are always compiled code
+    register_jitable(forceinline=True, no_cfunc_wrapper=True)(fn)
+    KERNELS.add(fn)
+    return fn
 
 
 @cache
@@ -56,6 +50,50 @@ def compiled(fn):
     """``fn`` (a kernel) compiled as a Python-callable function, for tests that check that the
     compiled code computes what the Python function does."""
     return njit(fn)
+
+
+def scratch(shape):
+    """Zero-filled float64 work space of ``shape`` (an int or a tuple of ints, sizes known only
+    at run time allowed, such as a chain's number of joints) for a kernel. Compiled, it is memory
+    on the stack of the calling function (an ``alloca``), released when that function returns
+    (LLVM saves and restores the stack around each inlined copy): no allocation, so the loop
+    needs no runtime and pays no ``malloc``. Called from Python, ``np.zeros(shape)``. Call it at
+    a kernel's top level, not inside a loop: each call takes new stack space until the function
+    returns."""
+    return np.zeros(shape)
+
+
+@type_callable(scratch)
+def _type_scratch(context):
+    def typer(shape):
+        dims = shape.types if isinstance(shape, types.BaseTuple) else (shape,)
+        if dims and all(isinstance(d, types.Integer) for d in dims):
+            return types.Array(types.float64, len(dims), "C")
+        return None
+
+    return typer
+
+
+@lower_builtin(scratch, types.Integer)
+@lower_builtin(scratch, types.BaseTuple)
+def _lower_scratch(context, builder, signature, args):
+    # lowered in place, in the calling function (an overload would be a function of its own,
+    # and its stack gone when it returns)
+    (shape,) = signature.args
+    dims = shape.types if isinstance(shape, types.BaseTuple) else (shape,)
+    values = cgutils.unpack_tuple(builder, args[0]) if isinstance(shape, types.BaseTuple) else [args[0]]
+    sizes = [context.cast(builder, v, d, types.intp) for v, d in zip(values, dims, strict=True)]
+    count = reduce(builder.mul, sizes)
+    data = builder.alloca(context.get_data_type(types.float64), size=count)  # here, not in the entry block
+    itemsize = context.get_constant(types.intp, 8)
+    cgutils.memset(builder, data, builder.mul(count, itemsize), 0)
+    strides = [itemsize]
+    for size in reversed(sizes[1:]):
+        strides.insert(0, builder.mul(strides[0], size))
+    ary = context.make_array(signature.return_type)(context, builder)
+    context.populate_array(ary, data=data, shape=cgutils.pack_array(builder, sizes),
+                           strides=cgutils.pack_array(builder, strides), itemsize=itemsize, meminfo=None)
+    return ary._getvalue()
 
 
 @kernel
@@ -108,4 +146,4 @@ def sig(x, a):
     return powabs(x, a) * sgn(x)
 
 
-__all__ = ["ALLOCATING", "KERNELS", "compiled", "kernel", "power", "powabs", "sgn", "sig"]
+__all__ = ["KERNELS", "compiled", "kernel", "power", "powabs", "scratch", "sgn", "sig"]

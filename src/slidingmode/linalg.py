@@ -3,16 +3,15 @@
 ``np.linalg.solve`` inside a simulation stage allocates and copies on every call, several times
 the cost of the whole stage; the mass matrix is symmetric positive definite, so a hand-written
 Cholesky solve is both exact enough and fast. Kernels that need scratch space take it as an
-argument (``work``), so nothing allocates in the hot path.
+argument (``work``) or from :func:`~slidingmode.kernels.scratch` (the stack), so nothing
+allocates in the hot path.
 """
 
 from __future__ import annotations
 
 import math
 
-import numpy as np
-
-from slidingmode.kernels import kernel
+from slidingmode.kernels import kernel, scratch
 
 
 @kernel
@@ -132,11 +131,11 @@ def jacobi_eigmin(M, A):
     return lo
 
 
-@kernel(allocates=True)  # the Cholesky factor's scratch for n > 2
+@kernel
 def forward_solve(M, h, taud, fr, qdd):
     """Eq (1) for the acceleration: ``M qdd = taud - h - fr`` (``h = C qd + G``, ``taud`` the control
     torque plus the disturbance, ``fr`` friction); ``h`` is overwritten with the right-hand side.
-    Closed form for n <= 2, else Cholesky (with a scratch array allocated here)."""
+    Closed form for n <= 2, else Cholesky (its factor in :func:`~slidingmode.kernels.scratch`)."""
     n = h.shape[0]
     for i in range(n):
         h[i] = taud[i] - h[i] - fr[i]
@@ -145,7 +144,7 @@ def forward_solve(M, h, taud, fr, qdd):
     elif n == 1:
         qdd[0] = h[0] / M[0, 0]
     else:
-        cholesky_solve(M, h, qdd, np.empty(n * n))
+        cholesky_solve(M, h, qdd, scratch(n * n))
 
 
 @kernel

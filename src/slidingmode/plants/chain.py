@@ -29,7 +29,7 @@ from numba import njit
 
 from slidingmode._validate import nonnegative, positive
 from slidingmode.errors import ParameterError
-from slidingmode.kernels import compiled, kernel
+from slidingmode.kernels import compiled, kernel, scratch
 from slidingmode.linalg import forward_solve
 from slidingmode.plants.joints import trig, trigs
 
@@ -219,16 +219,18 @@ def _rotate3(R, i, A, out, add):
             out[r, c] = out[r, c] + v if add else v
 
 
-@kernel(allocates=True)  # scratch arrays of n rows
+@kernel
 def chain_mass_matrix(p, n, R, P, M):
     """``M(q)`` by the composite-rigid-body algorithm (CRBA; Featherstone 2008, Table 6.2) on the
     transforms ``R, P``, plus each joint's armature. The composite inertias are kept as rigid
     bodies (mass, centre of mass, inertia about it; the layout of ``p``), moved to the parent
     frame and merged by the parallel-axis theorem, which is cheaper than 6x6 congruences."""
-    cp = p.copy()
-    Ic = np.empty((3, 3))
-    Ip = np.empty((3, 3))
-    c2, ct, d1, d2 = np.empty(3), np.empty(3), np.empty(3), np.empty(3)
+    cp = scratch(p.shape[0])  # the composites, merged in place
+    for k in range(p.shape[0]):
+        cp[k] = p[k]
+    Ic = scratch((3, 3))
+    Ip = scratch((3, 3))
+    c2, ct, d1, d2 = scratch(3), scratch(3), scratch(3), scratch(3)
     for i in range(n - 1, 0, -1):  # composite of link i and its descendants, into link i - 1
         oc = HEADER + JOINT_SIZE * i
         op = oc - JOINT_SIZE
@@ -266,18 +268,18 @@ def chain_mass_matrix(p, n, R, P, M):
             M[j - 1, i] = M[i, j - 1]
 
 
-@kernel(allocates=True)  # scratch arrays of n rows
+@kernel
 def chain_dynamics(q, cs, qd, p, M, h):
     """Fill ``M = M(q)`` (CRBA) and ``h = C(q, qd) qd + G(q)`` (one RNEA pass with ``qdd = 0``)
     of the chain packed in ``p``: what a controller's nominal model provides."""
     n = q.shape[0]
-    R = np.empty((n, 9))
-    P = np.empty((n, 3))
-    V = np.empty((n, 6))
-    A = np.empty((n, 6))
-    F = np.empty((n, 6))
+    R = scratch((n, 9))
+    P = scratch((n, 3))
+    V = scratch((n, 6))
+    A = scratch((n, 6))
+    F = scratch((n, 6))
     _transforms(q, cs, p, n, R, P)
-    _rnea(p, n, R, P, qd, np.zeros(n), h, V, A, F)
+    _rnea(p, n, R, P, qd, scratch(n), h, V, A, F)  # qdd = 0
     chain_mass_matrix(p, n, R, P, M)
 
 
@@ -343,23 +345,23 @@ def _inertia_to_parent(R, P, i, Ia, out, S3):
         out[2, k] += A[2, k] - T3[2, k] + (px * B[k, 1] - py * B[k, 0])
 
 
-@kernel(allocates=True)  # scratch arrays of n rows
+@kernel
 def chain_forward(q, cs, qd, taud, fr, p, M, h, qdd):
     """Forward dynamics of the true plant by the articulated-body algorithm (ABA; Featherstone
     2008, Table 7.1): ``qdd`` under the joint torque ``taud - fr`` (control plus disturbance,
     minus friction), in O(n); joint armature enters each joint's D. ``M`` and ``h`` are unused
     (the analytic arm's forward kernel fills them; this signature is the loop's)."""
     n = q.shape[0]
-    R = np.empty((n, 9))
-    P = np.empty((n, 3))
-    IA = np.empty((n, 6, 6))
+    R = scratch((n, 9))
+    P = scratch((n, 3))
+    IA = scratch((n, 6, 6))
     _transforms(q, cs, p, n, R, P)
-    V = np.empty((n, 6))
-    C = np.empty((n, 6))
-    PA = np.empty((n, 6))
-    U = np.empty((n, 6))
-    D = np.empty(n)
-    u = np.empty(n)
+    V = scratch((n, 6))
+    C = scratch((n, 6))
+    PA = scratch((n, 6))
+    U = scratch((n, 6))
+    D = scratch(n)
+    u = scratch(n)
     for i in range(n):  # velocities, velocity-product accelerations, bias forces
         o = HEADER + JOINT_SIZE * i
         _inertia6(p, o, IA[i])
@@ -394,9 +396,9 @@ def chain_forward(q, cs, qd, taud, fr, p, M, h, qdd):
         PA[i, 3] = w1 * hf2 - w2 * hf1
         PA[i, 4] = w2 * hf0 - w0 * hf2
         PA[i, 5] = w0 * hf1 - w1 * hf0
-    Ia = np.empty((6, 6))
-    pa = np.empty(6)
-    S3 = np.empty((5, 3, 3))
+    Ia = scratch((6, 6))
+    pa = scratch(6)
+    S3 = scratch((5, 3, 3))
     for i in range(n - 1, -1, -1):  # articulated inertias and bias forces, leaf to root
         o = HEADER + JOINT_SIZE * i
         ax, ay, az = p[o + 12], p[o + 13], p[o + 14]

@@ -43,7 +43,7 @@ from numba.core.dispatcher import Dispatcher
 
 from slidingmode.errors import OutputError, ParameterError
 from slidingmode.io import cache_root, private_folder
-from slidingmode.kernels import ALLOCATING, KERNELS
+from slidingmode.kernels import KERNELS
 from slidingmode.params import Component, _builtin
 from slidingmode.simulation import _optimize
 
@@ -434,7 +434,7 @@ def slots_source(loop: Loop) -> str:
         f"LAYOUT_DISTURBANCE = {tuple(layouts['disturbance'])!r}  # see slidingmode.plants.disturbance.sinusoid_sum",
         f"LAW_TORQUE = {law_torque!r}  # per law: it writes the torque itself",
         f"OBS_ACCEL = {obs_accel!r}  # per observer: its estimate is an acceleration (the loop applies M0)",
-        f"RUNTIME = {needs_runtime(loop)}  # numba's runtime: a kernel allocates, or code from outside the package",
+        f"RUNTIME = {needs_runtime(loop)}  # numba's runtime: code from outside the package, which may allocate",
         "",
         *gains_src,
     ]
@@ -551,13 +551,11 @@ def dependency_digest(source: str, roots: tuple) -> str:
 
 def needs_runtime(loop: Loop) -> bool:
     """Whether ``loop`` is compiled with numba's runtime (reference counting, allocation): when
-    it compiles a kernel declared ``allocates=True`` or any function from outside this package
-    (a user's code, which may allocate). Without it, numba generates no incref and decref of
-    the arrays in every named tuple passed and copied (a tenth of the compile), and cannot
-    compile an allocation."""
+    it compiles any function from outside this package (a user's code, which may allocate; the
+    package's kernels do not, see :func:`~slidingmode.kernels.scratch`). Without it, numba
+    generates no incref and decref of the arrays in every named tuple passed and copied (a
+    tenth of the compile), and cannot compile an allocation."""
     for fn in _reached(tuple(_imported_objects(loop)))[1]:
-        if fn in ALLOCATING:
-            return True
         top = fn.__module__.split(".")[0] if isinstance(fn.__module__, str) else ""
         if top != "slidingmode" and top not in _SKIP:
             return True

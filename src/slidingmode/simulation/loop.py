@@ -74,7 +74,7 @@ LAYOUT_REFERENCE = (2, 2, 0, 1, 2, 0, 1, 0, 0, 0, 0)  # see slidingmode.referenc
 LAYOUT_DISTURBANCE = (3, 2, 0, 1, 1, 0, 1, 1)  # see slidingmode.plants.disturbance.sinusoid_sum
 LAW_TORQUE = (False,)  # per law: it writes the torque itself
 OBS_ACCEL = (False, False)  # per observer: its estimate is an acceleration (the loop applies M0)
-RUNTIME = False  # numba's runtime: a kernel allocates, or code from outside the package
+RUNTIME = False  # numba's runtime: code from outside the package, which may allocate
 
 TwoLinkArmGains = TwoLinkArm.Gains
 
