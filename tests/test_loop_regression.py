@@ -322,4 +322,7 @@ def test_the_packages_kernels_do_not_allocate():
                 if (isinstance(f.value, ast.Name) and f.value.id in ("np", "numpy") and f.attr in allocating) \
                         or f.attr == "copy":
                     found.append(f"{fn.__module__}.{fn.__qualname__}: {ast.unparse(node)}")
+            if isinstance(node, ast.For | ast.While):  # scratch takes stack space until the kernel returns
+                found += [f"{fn.__qualname__}: scratch in a loop" for inner in ast.walk(node)
+                          if isinstance(inner, ast.Call) and getattr(inner.func, "id", None) == "scratch"]
     assert not found, found
