@@ -624,3 +624,48 @@ def test_a_run_shorter_than_the_torque_clip_draws_every_figure(tmp_path, horizon
     pngs = sorted(p.name for p in map(type(tmp_path), paths) if p.suffix == ".png")
     assert pngs == [f"fig{k}.png" for k in range(2, 9)]
     assert all((tmp_path / "out" / name).stat().st_size > 10_000 for name in pngs)
+
+
+def test_a_prismatic_joint_is_in_m_and_n_in_the_figures_and_the_file(sun2022_run, tmp_path):
+    """The units follow the joint's type: a prismatic joint's position in m, velocity in m/s and
+    effort in N, in the figures' and plot_result's axis labels and in trajectories.nc (with the
+    type as a coordinate, read back); an all-revolute run keeps rad and N m everywhere."""
+    from dataclasses import replace
+
+    from slidingmode.experiment import ScenarioRun
+    from slidingmode.results import _read_trajectories, run_dataset, write_trajectories
+
+    assert {r.joint_types for r in sun2022_run.results.values()} == {("revolute", "revolute")}
+    ds = run_dataset(sun2022_run)
+    assert ds.q.attrs["units"] == "rad" and ds.tau.attrs["units"] == "N m" and list(ds.joint_type.values) == [
+        "revolute", "revolute"]
+    mixed = ScenarioRun(sun2022_run.scenario, {c: replace(r, joint_types=("prismatic", "revolute"))
+                                               for c, r in sun2022_run.results.items()})
+
+    def ylabels(key):
+        return [row[0].ylabel for row in plotting.plan(mixed, key).cells]
+
+    assert ylabels("fig2") == ["$q_{1}$ (m)", "$q_{2}$ (rad)"]
+    assert ylabels("fig3") == [r"$\dot q_{1}$ (m/s)", r"$\dot q_{2}$ (rad/s)"]
+    assert ylabels("fig6") == [r"$\tau_{1}$ (N)", r"$\tau_{2}$ (N m)"]
+    assert ylabels("fig7") == ["$s_{1}$", "$s_{2}$"]
+    assert [row[0].ylabel for row in plotting.plan(sun2022_run, "fig4").cells] == ["$e_{1}$ (rad)", "$e_{2}$ (rad)"]
+    fig = plotting.plot_result(mixed.results["rnftsmc"], signals=("q", "qdd", "tau"))
+    assert [ax.get_ylabel() for ax in fig.axes] == ["q[1] (m)", "qdd[1] (m/s$^2$)", "tau[1] (N)",
+                                                    "q[2] (rad)", "qdd[2] (rad/s$^2$)", "tau[2] (N m)"]
+    ds = run_dataset(mixed)
+    assert ds.q.attrs["units"] == "m, rad" and ds.qd.attrs["units"] == "m s-1, rad s-1"
+    assert ds.gamma.attrs["units"] == "N, N m" and ds.s.attrs["units"] == "1"
+    write_trajectories(mixed, tmp_path / "t.nc")
+    back = _read_trajectories(tmp_path / "t.nc")
+    assert back["rnftsmc"].joint_types == ("prismatic", "revolute")
+
+
+def test_a_chains_joint_types_reach_its_plant():
+    pytest.importorskip("pinocchio")
+    import slidingmode as sm
+    from slidingmode.robots import load_robot
+
+    chain = load_robot("pr2_left")
+    assert chain.joint_types[0] == "prismatic" and sm.TruePlant(chain).joint_types == chain.joint_types
+    assert sm.TruePlant(sm.TwoLinkArm()).joint_types == ("revolute", "revolute")

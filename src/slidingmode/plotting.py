@@ -45,17 +45,35 @@ from slidingmode.io import atomic_path, cache_root, private_folder
 
 CLIP_AFTER = 0.5  # s: Fig 6's y range is that of the torques after this time
 
-# key: (title, signal, y label, with the reference). Figs 2-7 are the paper's; fig8 is not.
+# key: (title, signal, y label's symbol, with the reference); the label's unit is the signal's
+# (results.SIGNALS, by joint type). Figs 2-7 are the paper's; fig8 is not.
 FIGURES = {
-    "fig2": ("Position tracking", "q", "$q_{%d}$ (rad)", True),
-    "fig3": ("Velocity tracking", "qd", r"$\dot q_{%d}$ (rad/s)", True),
-    "fig4": ("Position tracking errors", "e", "$e_{%d}$ (rad)", False),
-    "fig5": ("Velocity tracking errors", "edot", r"$\dot e_{%d}$ (rad/s)", False),
-    "fig6": ("Control torques", "tau", r"$\tau_{%d}$ (N m)", False),
+    "fig2": ("Position tracking", "q", "$q_{%d}$", True),
+    "fig3": ("Velocity tracking", "qd", r"$\dot q_{%d}$", True),
+    "fig4": ("Position tracking errors", "e", "$e_{%d}$", False),
+    "fig5": ("Velocity tracking errors", "edot", r"$\dot e_{%d}$", False),
+    "fig6": ("Control torques", "tau", r"$\tau_{%d}$", False),
     "fig7": ("Sliding variables", "s", "$s_{%d}$", False),
     "fig8": ("Disturbance observer, not a figure of the paper: NDOB estimate and true lumped disturbance",
-             "gamma_hat", r"$\Gamma_{%d}$ (N m)", False),
+             "gamma_hat", r"$\Gamma_{%d}$", False),
 }
+
+
+def _shown(unit: str) -> str:
+    """A unit of :data:`~slidingmode.results.SIGNALS` as an axis label shows it: ``rad s-1`` as
+    ``rad/s``, ``1`` (none) as nothing."""
+    if unit == "1":
+        return ""
+    return unit.replace(" s-1", "/s").replace(" s-2", "/s$^2$")
+
+
+def axis_labels(signal: str, symbol: str, joint_types, n: int) -> list[str]:
+    """The y label of each of ``n`` joints: ``symbol % joint`` and the signal's unit at a joint
+    of its type (rad or m, N m or N; none for a signal without one)."""
+    from slidingmode.results import SIGNALS, joint_units
+
+    units = [_shown(u) for u in joint_units(SIGNALS.get(signal, ("", "1"))[1], joint_types, n)]
+    return [symbol % (j + 1) + (f" ({u})" if u else "") for j, u in enumerate(units)]
 PAPER_FIGURES = ("fig2", "fig3", "fig4", "fig5", "fig6", "fig7")
 
 # Fig 6 overlays up to this many laws per joint; with more (extended/: eight, most of them
@@ -418,10 +436,11 @@ def plan(run, key: str, controllers: list[str] | None = None) -> Plan:
     ValueError if there is none."""
     if key not in FIGURES:
         raise ValueError(f"no figure {key!r}; the figures are {list(FIGURES)}")
-    title, name, ylabel, with_ref = FIGURES[key]
+    title, name, symbol, with_ref = FIGURES[key]
     ids = _ids(run, controllers)
     first = run.results[ids[0]]
     n = first.n_joints
+    ylabels = axis_labels(name, symbol, first.joint_types, n)
     top = highlighted(run, ids)
     others = [c for c in ids if c != top]
     col = colours(run)
@@ -520,7 +539,7 @@ def plan(run, key: str, controllers: list[str] | None = None) -> Plan:
         row = []
         for c, (header, cids) in enumerate(columns):
             cs = draw(cids, j, everything, main_pts)
-            cell = Cell(cs, row_y or _axis([cv.y for cv in cs], nbins), ylabel=ylabel % (j + 1) if c == 0 else "",
+            cell = Cell(cs, row_y or _axis([cv.y for cv in cs], nbins), ylabel=ylabels[j] if c == 0 else "",
                         title=header if j == 0 else "", title_color=col[cids[0]] if grid else "black")
             if zoom:
                 cell.zoom = draw(cids, j, in_window, zoom_pts)
@@ -853,7 +872,7 @@ def prepare(n_joints: int = 2) -> None:
         FigureCanvasAgg(fig)
         ax = fig.add_subplot()
         ax.set_title("t", fontsize=7)
-        labels = [label % (j + 1) for _, _, label, _ in FIGURES.values() for j in range(n_joints)]
+        labels = [lb for _, name, symbol, _ in FIGURES.values() for lb in axis_labels(name, symbol, (), n_joints)]
         labels += ["$\\Gamma$ $\\hat\\Gamma$", SURFACE_TITLES["LinearSurface"]]
         for k, label in enumerate(labels):
             ax.text(0.0, k / len(labels), label)
@@ -877,8 +896,6 @@ def plot_result(result, signals: Sequence[str] = ("q", "e", "tau", "s"), joints:
         if not isinstance(a, np.ndarray) or a.ndim != 2 or a.shape[0] != result.t.shape[0]:
             raise ValueError(f"{s!r} is not a logged per-joint signal of the result")
     joints = list(range(result.n_joints)) if joints is None else list(joints)
-    units = {"q": "rad", "q_ref": "rad", "e": "rad", "qd": "rad/s", "qd_ref": "rad/s", "edot": "rad/s",
-             "qdd": "rad/s$^2$", "qdd_ref": "rad/s$^2$", "tau": "N m", "gamma": "N m", "gamma_hat": "N m"}
     partner = {"q": "q_ref", "qd": "qd_ref", "qdd": "qdd_ref", "gamma_hat": "gamma"}
     if fig is None:
         fig = Figure(figsize=(2.9 * len(signals) + 0.4, 1.45 * len(joints) + 0.7), layout="constrained")
@@ -896,7 +913,7 @@ def plot_result(result, signals: Sequence[str] = ("q", "e", "tau", "s"), joints:
                 ax.text(0.5, 0.5, f"no {s}", transform=ax.transAxes, ha="center", va="center", color="0.4")
             else:
                 ax.plot(*envelope(result.t, y, max_points), lw=0.9, label=s)
-            ax.set_ylabel(f"{s}[{j + 1}]" + (f" ({units[s]})" if s in units else ""))
+            ax.set_ylabel(axis_labels(s, f"{s}[%d]", result.joint_types, result.n_joints)[j])
             ax.grid(True, alpha=0.3)
             if r == len(joints) - 1:
                 ax.set_xlabel("t (s)")

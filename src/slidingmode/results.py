@@ -16,7 +16,7 @@ import numpy as np
 
 from slidingmode.errors import OutputError, ScenarioError
 
-#: name -> (long name, units) of every per-joint signal a result logs
+#: name -> (long name, units at a revolute joint) of every per-joint signal a result logs
 SIGNALS = {
     "q": ("joint position", "rad"),
     "qd": ("joint velocity", "rad s-1"),
@@ -31,7 +31,31 @@ SIGNALS = {
     "gamma_hat": ("observer's estimate of the lumped uncertainty (Gamma_hat)", "N m"),
     "gamma": ("true lumped uncertainty Gamma, eq (3)", "N m"),
 }
+#: a prismatic joint's unit for each unit of :data:`SIGNALS` that is angular (positions in m,
+#: efforts in N)
+PRISMATIC_UNITS = {"rad": "m", "rad s-1": "m s-1", "rad s-2": "m s-2", "N m": "N"}
 STATES = {"z": "observer state", "xc": "controller state (e.g. adaptive gains)"}
+
+
+def joint_units(unit: str, joint_types, n: int) -> list[str]:
+    """``unit`` (one of :data:`SIGNALS`', a revolute joint's) for each of ``n`` joints of
+    ``joint_types`` (empty: all revolute)."""
+    types = tuple(joint_types) or ("revolute",) * n
+    return [PRISMATIC_UNITS.get(unit, unit) if k == "prismatic" else unit for k in types]
+
+
+def _units_attr(unit: str, joint_types, n: int) -> str:
+    """A variable's ``units``: one unit, or, for an arm with both kinds of joint, one per joint
+    (comma-separated, in joint order; the ``joint_type`` coordinate says which is which)."""
+    per = joint_units(unit, joint_types, n)
+    return per[0] if len(set(per)) == 1 else ", ".join(per)
+
+
+def _joint_coords(n: int, joint_types) -> dict:
+    types = tuple(joint_types) or ("revolute",) * n
+    return {"joint": ("joint", np.arange(1, n + 1), {"long_name": "joint number"}),
+            "joint_type": ("joint", np.array(types, dtype=object),
+                           {"long_name": "joint type: revolute, continuous (rad, N m) or prismatic (m, N)"})}
 _ENCODING = {"zlib": True, "complevel": 1, "shuffle": True}  # fast, and several times smaller than raw
 
 
@@ -48,8 +72,9 @@ def result_dataset(r, name: str = ""):
     xr = _xr()
     n = r.n_joints
     coords = {"time": ("time", r.t, {"units": "s", "long_name": "time", "standard_name": "time"}),
-              "joint": ("joint", np.arange(1, n + 1), {"long_name": "joint number"})}
-    data = {k: (("time", "joint"), getattr(r, k), {"long_name": ln, "units": u}) for k, (ln, u) in SIGNALS.items()}
+              **_joint_coords(n, r.joint_types)}
+    data = {k: (("time", "joint"), getattr(r, k), {"long_name": ln, "units": _units_attr(u, r.joint_types, n)})
+            for k, (ln, u) in SIGNALS.items()}
     for k, ln in STATES.items():
         x = getattr(r, k)
         data[k] = (("time", f"{k}_index"), x, {"long_name": ln})
@@ -68,7 +93,7 @@ def run_dataset(run):
     data = {}
     for k, (ln, u) in SIGNALS.items():
         data[k] = (("controller", "time", "joint"), np.stack([getattr(run.results[c], k) for c in ids]),
-                   {"long_name": ln, "units": u})
+                   {"long_name": ln, "units": _units_attr(u, first.joint_types, n)})
     for k, ln in STATES.items():
         m = max(getattr(run.results[c], k).shape[1] for c in ids)
         arr = np.full((len(ids), first.t.shape[0], m), np.nan)
@@ -80,7 +105,7 @@ def run_dataset(run):
               "label": ("controller", np.array([run.results[c].config.get("label", c) for c in ids], dtype=object),
                         {"long_name": "controller label"}),
               "time": ("time", first.t, {"units": "s", "long_name": "time", "standard_name": "time"}),
-              "joint": ("joint", np.arange(1, n + 1), {"long_name": "joint number"})}
+              **_joint_coords(n, first.joint_types)}
     return xr.Dataset(data, coords=coords,
                       attrs={"title": f"slidingmode trajectories, scenario {run.scenario.name}", "Conventions": "CF-1.8"})
 
@@ -148,6 +173,8 @@ def _read_trajectories(path: Path) -> dict:
     with xr.open_dataset(path, engine="h5netcdf") as ds:
         ds = ds.load()
     results = {}
+    # a file without the coordinate (written before it was): its joints read as revolute
+    types = tuple(str(k) for k in ds.joint_type.values) if "joint_type" in ds.coords else ()
     for i, cid in enumerate(ds.controller.values):
         cid = str(cid)
         sel = ds.isel(controller=i)
@@ -160,7 +187,7 @@ def _read_trajectories(path: Path) -> dict:
             t=ds.time.values, q=sel.q.values, qd=sel.qd.values, qdd=sel.qdd.values, q_ref=sel.q_ref.values,
             qd_ref=sel.qd_ref.values, qdd_ref=sel.qdd_ref.values, tau=sel.tau.values, s=sel.s.values,
             gamma_hat=sel.gamma_hat.values, gamma=sel.gamma.values, z=states("z"), xc=states("xc"),
-            config={"controller": cid, "label": str(sel.label.values)})
+            config={"controller": cid, "label": str(sel.label.values)}, joint_types=types)
     return results
 
 

@@ -841,7 +841,7 @@ def list_robots(include_excluded: bool = False) -> list[dict]:
     out = []
     for name in ROBOTS:
         r = robot_model(name)
-        out.append({"name": name, "joints": r.chain.n_joints, "joint_types": tuple(lk.kind for lk in r.chain.links),
+        out.append({"name": name, "joints": r.chain.n_joints, "joint_types": r.chain.joint_types,
                     "urdf": str(r.urdf.path), "source": r.source, "locked": tuple(r.locked), "tip": r.tip,
                     "description": ROBOTS[name].description, "usable": True, "reason": ""})
     if include_excluded:

@@ -42,6 +42,13 @@ class ArmModel(Component):
     def kernels(self) -> dict:
         return {"dynamics": type(self).dynamics, "forward": type(self).forward}
 
+    @property
+    def joint_types(self) -> tuple[str, ...]:
+        """Per joint ``"revolute"``, ``"continuous"`` or ``"prismatic"`` (a prismatic joint's
+        position is in m and its effort in N); an arm model's joints are revolute unless it says
+        otherwise."""
+        return ("revolute",) * self.n_joints
+
     def scaled(self, factor: float) -> ArmModel:
         """The model with every physical parameter multiplied by ``factor``."""
         from slidingmode.params import as_float

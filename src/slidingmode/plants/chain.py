@@ -566,6 +566,11 @@ class SerialChain:
     def n_joints(self) -> int:
         return len(self.links)
 
+    @property
+    def joint_types(self) -> tuple[str, ...]:
+        """Per joint its link's ``kind``: ``"revolute"``, ``"continuous"`` or ``"prismatic"``."""
+        return tuple(lk.kind for lk in self.links)
+
     def payload_in_last_link(self) -> np.ndarray:
         """``payload_com`` (given in the tip frame) in the last link's frame."""
         c = np.asarray(self.payload_com, float)

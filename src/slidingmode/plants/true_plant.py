@@ -75,6 +75,11 @@ class TruePlant:
     def n_joints(self) -> int:
         return self.model.n_joints
 
+    @property
+    def joint_types(self) -> tuple[str, ...]:
+        """The model's ``joint_types`` (all ``"revolute"`` for a model that does not say)."""
+        return tuple(getattr(self.model, "joint_types", None) or ("revolute",) * self.n_joints)
+
     def models(self) -> list:
         """The arm before the first event and after each event, in time order."""
         out = [self.model]

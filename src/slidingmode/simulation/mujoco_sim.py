@@ -161,6 +161,6 @@ def simulate_mujoco(plant, nominal, controller, reference, *, q0, qd0, horizon: 
         stats={"steps": nsteps, "dt": dt, "sim_seconds": horizon, "wall_seconds": wall, "engine": "mujoco",
                "mujoco_version": mujoco.__version__, "integrator": integrator,
                "control_period": options.control_period, "log_interval": options.log_interval},
-        diagnostics=controller.diagnostics(diag, n),
+        diagnostics=controller.diagnostics(diag, n), joint_types=plant.joint_types,
     )
 

@@ -138,7 +138,9 @@ class SimulationResult:
 
     ``gamma`` is the true lumped uncertainty of eq (3), ``Gamma = M0 qdd + C0 qd + G0 - tau``,
     so that ``gamma - gamma_hat`` is the observer error of eq (37). ``z`` is the observer's state,
-    ``xc`` the controller's (e.g. adaptive gains).
+    ``xc`` the controller's (e.g. adaptive gains). ``joint_types``: the plant's, per joint
+    ``"revolute"``, ``"continuous"`` or ``"prismatic"`` (the units of its signals: rad or m, N m
+    or N; empty: all revolute).
     """
 
     t: np.ndarray
@@ -157,6 +159,7 @@ class SimulationResult:
     stats: dict = field(default_factory=dict)
     diagnostics: dict = field(default_factory=dict)
     config: dict = field(default_factory=dict)
+    joint_types: tuple = ()
 
     @property
     def e(self) -> np.ndarray:
@@ -336,7 +339,7 @@ def simulate(
             "cache_hit": sum(run.stats.cache_hits.values()) > hits, "method": options.method,
             "control_period": options.control_period, "log_interval": options.log_interval,
         },
-        diagnostics=controller.diagnostics(diag[:controller.n_diag(n)], n),
+        diagnostics=controller.diagnostics(diag[:controller.n_diag(n)], n), joint_types=plant.joint_types,
     )
 
 
