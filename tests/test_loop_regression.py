@@ -326,3 +326,64 @@ def test_the_packages_kernels_do_not_allocate():
                 found += [f"{fn.__qualname__}: scratch in a loop" for inner in ast.walk(node)
                           if isinstance(inner, ast.Call) and getattr(inner.func, "id", None) == "scratch"]
     assert not found, found
+
+
+def _compiled_names(fn, *args):
+    """The qualified names of the functions numba compiles for the first call ``fn(*args)``."""
+    from numba.core import event
+
+    with event.install_recorder("numba:compile") as rec:
+        out = fn(*args)
+    names = {ev.data["dispatcher"].py_func.__qualname__ for _, ev in rec.buffer
+             if ev.is_start and ev.data and "dispatcher" in ev.data}
+    return out, names
+
+
+def test_a_mass_matrix_of_static_size_compiles_only_its_sizes_solvers():
+    """The loop's mass matrices are typed with their size (``StackMatrix``), so ``solve_spd``
+    and ``sym_eigmin`` compile the closed form for two joints and no Cholesky or Jacobi code,
+    and the Cholesky and Jacobi code alone for seven; same numbers as the run-time branches of
+    the generic kernels (plain arrays, and Python)."""
+    from numba import njit
+
+    from slidingmode.linalg import solve_spd, sym_eigmin
+    from slidingmode.simulation._borrow import stack_matrix
+
+    def check(n, src, b):
+        out, work = np.zeros(n), np.zeros(n * n)
+        solve_spd(src, b, out, work)
+        return out, sym_eigmin(src, work)
+
+    @njit
+    def sized2(src, b):
+        M = stack_matrix(2, 2)
+        for i in range(2):
+            for j in range(2):
+                M[i, j] = src[i, j]
+        out, work = np.zeros(2), np.zeros(4)
+        solve_spd(M, b, out, work)
+        return out, sym_eigmin(M, work)
+
+    @njit
+    def sized7(src, b):
+        M = stack_matrix(7, 7)
+        for i in range(7):
+            for j in range(7):
+                M[i, j] = src[i, j]
+        out, work = np.zeros(7), np.zeros(49)
+        solve_spd(M, b, out, work)
+        return out, sym_eigmin(M, work)
+
+    rng = np.random.default_rng(5)
+    for n, fn in ((2, sized2), (7, sized7)):
+        a = rng.normal(size=(n, n))
+        src, b = a @ a.T + n * np.eye(n), rng.normal(size=n)
+        (x, lam), names = _compiled_names(fn, src, b)
+        generic = njit(check)(n, src, b)
+        assert np.array_equal(x, generic[0]) and lam == generic[1]
+        assert np.array_equal(x, check(n, src, b)[0]) and lam == check(n, src, b)[1]
+        assert np.allclose(src @ x, b, rtol=1e-12) and np.isclose(lam, np.linalg.eigvalsh(src)[0], rtol=1e-12)
+        if n == 2:
+            assert "solve2" in names and not names & {"cholesky_solve", "jacobi_eigmin"}, names
+        else:
+            assert {"cholesky_solve", "jacobi_eigmin"} <= names and not names & {"solve2", "_eigmin2"}, names

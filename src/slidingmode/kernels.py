@@ -23,6 +23,7 @@ import numpy as np
 from llvmlite import ir
 from numba import njit, types
 from numba.core import cgutils
+from numba.core.datamodel import models, register_default
 from numba.extending import intrinsic, lower_builtin, overload, register_jitable, type_callable
 
 #: every function decorated with :func:`kernel`, so the loop's cache key can find the modules
@@ -43,6 +44,52 @@ def kernel(fn):
     register_jitable(forceinline=True, no_cfunc_wrapper=True)(fn)
     KERNELS.add(fn)
     return fn
+
+
+class StackMatrix(types.Array):
+    """The numba type of the loop's ``stack_matrix`` buffers (the mass matrices): a C-contiguous
+    float64 matrix of ``rows`` x ``cols`` known at compile time (an ``Array`` in every other
+    respect; a view of it, such as a row, is a plain array). See :func:`by_rows`."""
+
+    def __init__(self, rows: int, cols: int):
+        self.rows, self.cols = rows, cols
+        super().__init__(types.float64, 2, "C", name=f"stack_matrix({rows}, {cols})")
+
+    @property
+    def key(self):
+        return (*super().key, self.rows, self.cols)
+
+    @property
+    def mangling_args(self):
+        return type(self).__name__, [self.rows, self.cols]
+
+
+register_default(StackMatrix)(models.ArrayModel)
+
+
+def static_rows(ty) -> int | None:
+    """The number of rows a matrix's numba type fixes (a :class:`StackMatrix`'s), else None."""
+    return ty.rows if isinstance(ty, StackMatrix) else None
+
+
+def by_rows(pick):
+    """Declare a kernel whose compiled body depends on the size of its first argument, a matrix:
+    where the matrix's type fixes its rows (the loop's mass matrices, :class:`StackMatrix`),
+    numba compiles ``pick(rows)`` (a function of the same arguments), and the decorated function
+    itself where ``pick`` returns None or the size is known only at run time. The generic body
+    branches on the size at run time; this keeps numba from compiling the branches a loop never
+    takes (the Cholesky solve of a two-joint arm). Called from Python, the decorated function."""
+
+    def wrap(fn):
+        KERNELS.add(fn)
+
+        @overload(fn, jit_options={"forceinline": True, "no_cfunc_wrapper": True}, strict=False)
+        def _compiled(M, *args):
+            return pick(static_rows(M)) or fn
+
+        return fn
+
+    return wrap
 
 
 @cache
@@ -146,4 +193,5 @@ def sig(x, a):
     return powabs(x, a) * sgn(x)
 
 
-__all__ = ["KERNELS", "compiled", "kernel", "power", "powabs", "scratch", "sgn", "sig"]
+__all__ = ["KERNELS", "StackMatrix", "by_rows", "compiled", "kernel", "power", "powabs", "scratch", "sgn", "sig",
+           "static_rows"]

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 
-from slidingmode.kernels import kernel, scratch
+from slidingmode.kernels import by_rows, kernel, scratch
 
 
 @kernel
@@ -52,12 +52,28 @@ def cholesky_solve(M, b, out, work):
 
 
 @kernel
+def _solve1(M, b, out):
+    out[0] = b[0] / M[0, 0]
+
+
+def _solve_spd_for(rows):
+    """:func:`solve_spd`'s compiled body for a matrix of ``rows`` fixed by its type."""
+    if rows == 1:
+        return lambda M, b, out, work: _solve1(M, b, out)
+    if rows == 2:
+        return lambda M, b, out, work: solve2(M, b, out)
+    if rows is not None:
+        return lambda M, b, out, work: cholesky_solve(M, b, out, work)
+    return None
+
+
+@by_rows(_solve_spd_for)
 def solve_spd(M, b, out, work):
     """``M x = b`` for a symmetric positive-definite ``M`` (closed form for n <= 2, else
     :func:`cholesky_solve` with ``work`` of ``n * n`` entries)."""
     n = b.shape[0]
     if n == 1:
-        out[0] = b[0] / M[0, 0]
+        _solve1(M, b, out)
     elif n == 2:
         solve2(M, b, out)
     else:
@@ -76,6 +92,24 @@ def matvec(M, v, out):
 
 
 @kernel
+def _eigmin2(M):
+    m = 0.5 * (M[0, 0] + M[1, 1])
+    d = 0.5 * (M[0, 0] - M[1, 1])
+    return m - math.sqrt(d * d + M[0, 1] * M[1, 0])
+
+
+def _sym_eigmin_for(rows):
+    """:func:`sym_eigmin`'s compiled body for a matrix of ``rows`` fixed by its type."""
+    if rows == 1:
+        return lambda M, work: M[0, 0]
+    if rows == 2:
+        return lambda M, work: _eigmin2(M)
+    if rows is not None:
+        return lambda M, work: jacobi_eigmin(M, work)
+    return None
+
+
+@by_rows(_sym_eigmin_for)
 def sym_eigmin(M, work):
     """Smallest eigenvalue of a small symmetric matrix ``M`` (so ``||M^-1||_2 = 1 / sym_eigmin(M)``
     for the SPD mass matrix). Closed form for n <= 2; cyclic Jacobi rotations on a copy in
@@ -84,9 +118,7 @@ def sym_eigmin(M, work):
     if n == 1:
         return M[0, 0]
     if n == 2:
-        m = 0.5 * (M[0, 0] + M[1, 1])
-        d = 0.5 * (M[0, 0] - M[1, 1])
-        return m - math.sqrt(d * d + M[0, 1] * M[1, 0])
+        return _eigmin2(M)
     return jacobi_eigmin(M, work)
 
 
@@ -139,12 +171,7 @@ def forward_solve(M, h, taud, fr, qdd):
     n = h.shape[0]
     for i in range(n):
         h[i] = taud[i] - h[i] - fr[i]
-    if n == 2:
-        solve2(M, h, qdd)
-    elif n == 1:
-        qdd[0] = h[0] / M[0, 0]
-    else:
-        cholesky_solve(M, h, qdd, scratch(n * n))
+    solve_spd(M, h, qdd, scratch(n * n))
 
 
 @kernel

@@ -14,6 +14,9 @@ evaluation: a large share of the run time under ``perf``. Two ways around it:
   and for a tuple of separate vectors. Memory on the stack that no call receives is memory LLVM
   knows nothing else reaches: it keeps such buffers in registers, where an array from Python
   could alias any other array and every write to it forces reloads.
+- A ``stack_matrix`` is typed :class:`StackMatrix`: an array whose shape is part of its numba
+  type, so a kernel can choose its code for that size while numba compiles it (``linalg``'s
+  solvers compile only the closed form for the two-joint arm, not the Cholesky it never runs).
 """
 
 from __future__ import annotations
@@ -22,6 +25,8 @@ import numpy as np
 from numba import types
 from numba.core import cgutils
 from numba.extending import intrinsic
+
+from slidingmode.kernels import StackMatrix
 
 
 def _view(context, builder, aryty, value):
@@ -37,14 +42,15 @@ def _view(context, builder, aryty, value):
     return dst._getvalue()
 
 
-def _stack_array(context, builder, shape: tuple[int, ...]):
-    """A zero-filled C-contiguous float64 array of the constant ``shape``, its data an ``alloca``
-    in the entry block of the function being compiled, without a memory-info pointer."""
+def _stack_array(context, builder, shape: tuple[int, ...], aryty=None):
+    """A zero-filled C-contiguous float64 array of the constant ``shape`` (of numba type
+    ``aryty``, default a plain array), its data an ``alloca`` in the entry block of the function
+    being compiled, without a memory-info pointer."""
     count = int(np.prod(shape))
     elty = context.get_data_type(types.float64)
     data = cgutils.alloca_once(builder, elty, size=count)
     cgutils.memset(builder, data, context.get_constant(types.intp, count * 8), 0)
-    ary = context.make_array(types.Array(types.float64, len(shape), "C"))(context, builder)
+    ary = context.make_array(aryty or types.Array(types.float64, len(shape), "C"))(context, builder)
     intp = context.get_value_type(types.intp)
     strides = [8 * int(np.prod(shape[d + 1:])) for d in range(len(shape))]
     context.populate_array(ary, data=data, shape=cgutils.pack_array(builder, [intp(x) for x in shape]),
@@ -155,10 +161,10 @@ def stack_matrix(typingctx, rows, cols):
     if not isinstance(rows, types.IntegerLiteral) or not isinstance(cols, types.IntegerLiteral):
         return None
     r, c = rows.literal_value, cols.literal_value
-    aryty = types.Array(types.float64, 2, "C")
+    aryty = StackMatrix(r, c)
 
     def codegen(context, builder, signature, args):
-        return _stack_array(context, builder, (r, c))
+        return _stack_array(context, builder, (r, c), aryty)
 
     return aryty(rows, cols), codegen
 
