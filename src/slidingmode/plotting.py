@@ -74,6 +74,8 @@ def axis_labels(signal: str, symbol: str, joint_types, n: int) -> list[str]:
 
     units = [_shown(u) for u in joint_units(SIGNALS.get(signal, ("", "1"))[1], joint_types, n)]
     return [symbol % (j + 1) + (f" ({u})" if u else "") for j, u in enumerate(units)]
+
+
 PAPER_FIGURES = ("fig2", "fig3", "fig4", "fig5", "fig6", "fig7")
 
 # Fig 6 overlays up to this many laws per joint; with more (extended/: eight, most of them
@@ -902,6 +904,7 @@ def plot_result(result, signals: Sequence[str] = ("q", "e", "tau", "s"), joints:
     axes = fig.subplots(len(joints), len(signals), sharex=True, squeeze=False)
     label = result.config.get("label", result.config.get("controller", ""))
     for c, s in enumerate(signals):
+        ylabels = axis_labels(s, f"{s}[%d]", result.joint_types, result.n_joints)
         for r, j in enumerate(joints):
             ax = axes[r, c]
             y = getattr(result, s)[:, j]
@@ -913,7 +916,7 @@ def plot_result(result, signals: Sequence[str] = ("q", "e", "tau", "s"), joints:
                 ax.text(0.5, 0.5, f"no {s}", transform=ax.transAxes, ha="center", va="center", color="0.4")
             else:
                 ax.plot(*envelope(result.t, y, max_points), lw=0.9, label=s)
-            ax.set_ylabel(axis_labels(s, f"{s}[%d]", result.joint_types, result.n_joints)[j])
+            ax.set_ylabel(ylabels[j])
             ax.grid(True, alpha=0.3)
             if r == len(joints) - 1:
                 ax.set_xlabel("t (s)")
