@@ -319,71 +319,133 @@ def test_the_packages_kernels_do_not_allocate():
         for node in ast.walk(tree):
             if isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute):
                 f = node.func
-                if (isinstance(f.value, ast.Name) and f.value.id in ("np", "numpy") and f.attr in allocating) \
+                chain = ast.unparse(f).split(".")
+                if (chain[0] in ("np", "numpy") and (chain[-1] in allocating or "linalg" in chain)) \
                         or f.attr == "copy":
                     found.append(f"{fn.__module__}.{fn.__qualname__}: {ast.unparse(node)}")
+            if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id in allocating:
+                found.append(f"{fn.__qualname__}: {ast.unparse(node)} (imported from NumPy?)")
+            if isinstance(node, ast.BinOp) and isinstance(node.op, ast.MatMult):
+                found.append(f"{fn.__qualname__}: {ast.unparse(node)}")
             if isinstance(node, ast.For | ast.While):  # scratch takes stack space until the kernel returns
                 found += [f"{fn.__qualname__}: scratch in a loop" for inner in ast.walk(node)
                           if isinstance(inner, ast.Call) and getattr(inner.func, "id", None) == "scratch"]
     assert not found, found
 
 
-def _compiled_names(fn, *args):
-    """The qualified names of the functions numba compiles for the first call ``fn(*args)``."""
-    from numba.core import event
+_STATIC_SIZE_PROBE = """
+import json
+import numpy as np
+from numba import njit
+from numba.core import event
+from slidingmode.linalg import solve_spd, sym_eigmin
+from slidingmode.simulation._borrow import stack_matrix
 
+
+def check(n, src, b):
+    out, work = np.zeros(n), np.zeros(n * n)
+    solve_spd(src, b, out, work)
+    return out, sym_eigmin(src, work)
+
+
+@njit
+def sized2(src, b):
+    M = stack_matrix(2, 2)
+    for i in range(2):
+        for j in range(2):
+            M[i, j] = src[i, j]
+    out, work = np.zeros(2), np.zeros(4)
+    solve_spd(M, b, out, work)
+    return out, sym_eigmin(M, work)
+
+
+@njit
+def sized7(src, b):
+    M = stack_matrix(7, 7)
+    for i in range(7):
+        for j in range(7):
+            M[i, j] = src[i, j]
+    out, work = np.zeros(7), np.zeros(49)
+    solve_spd(M, b, out, work)
+    return out, sym_eigmin(M, work)
+
+
+rng = np.random.default_rng(5)
+report = {}
+for n, fn in ((2, sized2), (7, sized7)):
+    a = rng.normal(size=(n, n))
+    src, b = a @ a.T + n * np.eye(n), rng.normal(size=n)
     with event.install_recorder("numba:compile") as rec:
-        out = fn(*args)
-    names = {ev.data["dispatcher"].py_func.__qualname__ for _, ev in rec.buffer
-             if ev.is_start and ev.data and "dispatcher" in ev.data}
-    return out, names
+        x, lam = fn(src, b)
+    names = sorted({ev.data["dispatcher"].py_func.__qualname__ for _, ev in rec.buffer
+                    if ev.is_start and ev.data and "dispatcher" in ev.data})
+    generic = njit(check)(n, src, b)
+    python = check(n, src, b)
+    report[n] = {"names": names, "same_as_generic": bool(np.array_equal(x, generic[0]) and lam == generic[1]),
+                 "same_as_python": bool(np.array_equal(x, python[0]) and lam == python[1]),
+                 "solves": bool(np.allclose(src @ x, b, rtol=1e-12)),
+                 "eigmin": bool(np.isclose(lam, np.linalg.eigvalsh(src)[0], rtol=1e-12))}
+print(json.dumps(report))
+"""
 
 
 def test_a_mass_matrix_of_static_size_compiles_only_its_sizes_solvers():
     """The loop's mass matrices are typed with their size (``StackMatrix``), so ``solve_spd``
     and ``sym_eigmin`` compile the closed form for two joints and no Cholesky or Jacobi code,
     and the Cholesky and Jacobi code alone for seven; same numbers as the run-time branches of
-    the generic kernels (plain arrays, and Python)."""
+    the generic kernels (plain arrays, and Python). In a fresh process: numba compiles a kernel
+    once per argument types per process, so what a first call compiles is seen only there."""
+    import json
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-c", _STATIC_SIZE_PROBE], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    report = json.loads(out.stdout.strip().splitlines()[-1])
+    for n in ("2", "7"):
+        r = report[n]
+        assert r["same_as_generic"] and r["same_as_python"] and r["solves"] and r["eigmin"], (n, r)
+    two, seven = set(report["2"]["names"]), set(report["7"]["names"])
+    assert "solve2" in two and not two & {"cholesky_solve", "jacobi_eigmin"}, two
+    assert {"cholesky_solve", "jacobi_eigmin"} <= seven and not seven & {"solve2", "_eigmin2"}, seven
+
+
+def test_a_stack_matrix_is_an_array_to_a_users_code():
+    """``x.M0`` (a ``StackMatrix``) merged with a plain array in an if/else or a list, passed to
+    a function typed for plain arrays, and the sized solvers called with keyword arguments: all
+    compile and give the plain arrays' numbers; ``@kernel(allocates=True)`` (code written when it
+    chose the runtime) is still accepted."""
     from numba import njit
 
+    from slidingmode.kernels import kernel
     from slidingmode.linalg import solve_spd, sym_eigmin
     from slidingmode.simulation._borrow import stack_matrix
 
-    def check(n, src, b):
-        out, work = np.zeros(n), np.zeros(n * n)
-        solve_spd(src, b, out, work)
-        return out, sym_eigmin(src, work)
+    @njit("float64(float64[:, ::1])")
+    def trace(M):
+        return M[0, 0] + M[1, 1]
 
     @njit
-    def sized2(src, b):
+    def use(flag, src):
         M = stack_matrix(2, 2)
         for i in range(2):
             for j in range(2):
                 M[i, j] = src[i, j]
+        A = M if flag else np.zeros((2, 2))
+        B = M if flag else stack_matrix(3, 3)
+        listed = [M, np.zeros((2, 2))]
         out, work = np.zeros(2), np.zeros(4)
-        solve_spd(M, b, out, work)
-        return out, sym_eigmin(M, work)
+        solve_spd(M, out=out, work=work, b=np.ones(2))
+        return A[0, 1] + B[1, 1] + listed[0][1, 0] + trace(M), out, sym_eigmin(work=work, M=M)
 
-    @njit
-    def sized7(src, b):
-        M = stack_matrix(7, 7)
-        for i in range(7):
-            for j in range(7):
-                M[i, j] = src[i, j]
-        out, work = np.zeros(7), np.zeros(49)
-        solve_spd(M, b, out, work)
-        return out, sym_eigmin(M, work)
+    src = np.array([[2.0, 0.5], [0.5, 1.0]])
+    total, x, lam = use(True, src)
+    assert total == 0.5 + 1.0 + 0.5 + 3.0
+    assert np.allclose(x, np.linalg.solve(src, np.ones(2)), rtol=1e-14)
+    assert np.isclose(lam, np.linalg.eigvalsh(src)[0], rtol=1e-14)
 
-    rng = np.random.default_rng(5)
-    for n, fn in ((2, sized2), (7, sized7)):
-        a = rng.normal(size=(n, n))
-        src, b = a @ a.T + n * np.eye(n), rng.normal(size=n)
-        (x, lam), names = _compiled_names(fn, src, b)
-        generic = njit(check)(n, src, b)
-        assert np.array_equal(x, generic[0]) and lam == generic[1]
-        assert np.array_equal(x, check(n, src, b)[0]) and lam == check(n, src, b)[1]
-        assert np.allclose(src @ x, b, rtol=1e-12) and np.isclose(lam, np.linalg.eigvalsh(src)[0], rtol=1e-12)
-        if n == 2:
-            assert "solve2" in names and not names & {"cholesky_solve", "jacobi_eigmin"}, names
-        else:
-            assert {"cholesky_solve", "jacobi_eigmin"} <= names and not names & {"solve2", "_eigmin2"}, names
+    @kernel(allocates=True)
+    def doubled(x):
+        return 2.0 * x
+
+    assert doubled(1.5) == 3.0 and njit(lambda v: doubled(v))(2.0) == 4.0

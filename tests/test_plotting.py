@@ -659,6 +659,12 @@ def test_a_prismatic_joint_is_in_m_and_n_in_the_figures_and_the_file(sun2022_run
     write_trajectories(mixed, tmp_path / "t.nc")
     back = _read_trajectories(tmp_path / "t.nc")
     assert back["rnftsmc"].joint_types == ("prismatic", "revolute")
+    r = mixed.results["rnftsmc"]
+    wide = replace(r, z=np.zeros((r.t.shape[0], 3 * r.n_joints)))  # an ESO's state: 3 per joint, no unit
+    fig = plotting.plot_result(wide, signals=("z",), joints=range(6))
+    assert [ax.get_ylabel() for ax in fig.axes] == [f"z[{k + 1}]" for k in range(6)]
+    with pytest.raises(ValueError, match="joint_types has 1 entries for 2 joints"):
+        replace(r, joint_types=("prismatic",))
 
 
 def test_a_chains_joint_types_reach_its_plant():

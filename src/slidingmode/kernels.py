@@ -17,6 +17,7 @@ The helpers below (:func:`sgn`, :func:`powabs`, :func:`sig`) are kernels too.
 
 from __future__ import annotations
 
+import inspect
 from functools import cache, reduce
 
 import numpy as np
@@ -24,26 +25,32 @@ from llvmlite import ir
 from numba import njit, types
 from numba.core import cgutils
 from numba.core.datamodel import models, register_default
-from numba.extending import intrinsic, lower_builtin, overload, register_jitable, type_callable
+from numba.extending import intrinsic, lower_builtin, lower_cast, overload, register_jitable, type_callable
 
 #: every function decorated with :func:`kernel`, so the loop's cache key can find the modules
 #: whose code a loop compiles (see :mod:`slidingmode.simulation.compose`)
 KERNELS: set = set()
 
 
-def kernel(fn):
+def kernel(fn=None, /, *, allocates: bool = False):
     """Declare ``fn`` a kernel: compiled into (and inlined by LLVM in) any compiled caller, plain
-    Python when called from Python.
+    Python when called from Python. Usable as ``@kernel`` or ``@kernel(...)``.
 
     The package's kernels never allocate (work space comes from :func:`scratch`), so a loop made
     of them is compiled without numba's runtime (no reference counting to generate, a tenth of
     its compile time); a loop that compiles any code from outside the package (a user's module,
-    whose kernels may allocate) keeps it."""
-    # compiled without the CPython and C-function wrappers a top-level jit function needs (a
-    # large part of a small function's compile time); callers are always compiled code
-    register_jitable(forceinline=True, no_cfunc_wrapper=True)(fn)
-    KERNELS.add(fn)
-    return fn
+    whose kernels may allocate) keeps it. ``allocates`` (a kernel that creates arrays) is
+    accepted for kernels written when it decided that; it changes nothing now."""
+    del allocates
+
+    def wrap(f):
+        # compiled without the CPython and C-function wrappers a top-level jit function needs (a
+        # large part of a small function's compile time); callers are always compiled code
+        register_jitable(forceinline=True, no_cfunc_wrapper=True)(f)
+        KERNELS.add(f)
+        return f
+
+    return wrap if fn is None else wrap(fn)
 
 
 class StackMatrix(types.Array):
@@ -53,7 +60,8 @@ class StackMatrix(types.Array):
 
     def __init__(self, rows: int, cols: int):
         self.rows, self.cols = rows, cols
-        super().__init__(types.float64, 2, "C", name=f"stack_matrix({rows}, {cols})")
+        # named as numba names an array (in error messages, a user's x.M0 is an array)
+        super().__init__(types.float64, 2, "C", name=f"array(float64, 2d, C, {rows} x {cols})")
 
     @property
     def key(self):
@@ -63,8 +71,20 @@ class StackMatrix(types.Array):
     def mangling_args(self):
         return type(self).__name__, [self.rows, self.cols]
 
+    def __repr__(self):
+        return f"StackMatrix({self.rows}, {self.cols})"
+
 
 register_default(StackMatrix)(models.ArrayModel)
+
+
+@lower_cast(StackMatrix, types.Array)
+def _stack_matrix_as_array(context, builder, fromty, toty, val):
+    # the same struct: where numba merges it with a plain array (an if/else, a list) or passes it
+    # to a function typed for plain arrays
+    if toty.layout not in ("C", "A") or toty.ndim != 2 or toty.dtype != types.float64:
+        raise TypeError(f"cannot cast {fromty} to {toty}")
+    return val
 
 
 def static_rows(ty) -> int | None:
@@ -82,10 +102,12 @@ def by_rows(pick):
 
     def wrap(fn):
         KERNELS.add(fn)
+        signature = inspect.signature(fn)
+        first = next(iter(signature.parameters))
 
         @overload(fn, jit_options={"forceinline": True, "no_cfunc_wrapper": True}, strict=False)
-        def _compiled(M, *args):
-            return pick(static_rows(M)) or fn
+        def _compiled(*args, **kws):  # called as fn is (by keyword too): the matrix found by name
+            return pick(static_rows(signature.bind(*args, **kws).arguments[first])) or fn
 
         return fn
 

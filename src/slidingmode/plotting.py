@@ -904,7 +904,8 @@ def plot_result(result, signals: Sequence[str] = ("q", "e", "tau", "s"), joints:
     axes = fig.subplots(len(joints), len(signals), sharex=True, squeeze=False)
     label = result.config.get("label", result.config.get("controller", ""))
     for c, s in enumerate(signals):
-        ylabels = axis_labels(s, f"{s}[%d]", result.joint_types, result.n_joints)
+        width = getattr(result, s).shape[1]  # the joints, or a state's entries (z, xc: no unit)
+        ylabels = axis_labels(s, f"{s}[%d]", result.joint_types if width == result.n_joints else (), width)
         for r, j in enumerate(joints):
             ax = axes[r, c]
             y = getattr(result, s)[:, j]

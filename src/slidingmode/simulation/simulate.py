@@ -161,6 +161,11 @@ class SimulationResult:
     config: dict = field(default_factory=dict)
     joint_types: tuple = ()
 
+    def __post_init__(self):
+        self.joint_types = tuple(self.joint_types)
+        if self.joint_types and len(self.joint_types) != self.q.shape[1]:
+            raise ValueError(f"joint_types has {len(self.joint_types)} entries for {self.q.shape[1]} joints")
+
     @property
     def e(self) -> np.ndarray:
         return self.q - self.q_ref
