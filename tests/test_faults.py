@@ -472,3 +472,39 @@ def test_a_signal_after_the_command_finished_does_not_kill_its_exit():
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     assert r.stderr.strip().splitlines()[-1] == "ignored: True True", r.stderr
+
+
+_HALF_BUILT = """
+import sys
+from slidingmode import cli
+
+
+class HalfBuilt:  # as pyparsing's Forward, interrupted in its __init__: its __del__ fails
+    def __del__(self):
+        raise AttributeError("'HalfBuilt' object has no attribute 'expr'")
+
+
+HalfBuilt()  # before the command: Python's own hook prints it
+
+
+def interrupted():
+    raise KeyboardInterrupt
+
+
+kept = HalfBuilt()  # collected at the exit, after the interrupt's line
+cli.parser = interrupted  # the Ctrl-C lands while the command starts
+sys.argv = ["slidingmode", "--version"]
+cli.entry()
+"""
+
+
+def test_after_an_interrupt_a_half_built_objects_destructor_prints_nothing():
+    """An interrupt can leave an object half-built (pyparsing's, inside matplotlib's mathtext
+    parser, seen once in the any-moment test), whose ``__del__`` then fails when collected: after
+    the one line the console script prints nothing more; before an interrupt Python's own hook
+    still reports such a failure."""
+    out = subprocess.run([sys.executable, "-c", _HALF_BUILT], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 130, out.stderr
+    lines = out.stderr.strip().splitlines()
+    assert lines[0].startswith("Exception ignored") and lines[-1] == "slidingmode: interrupted", out.stderr
+    assert sum("Exception ignored" in line for line in lines) == 1, out.stderr

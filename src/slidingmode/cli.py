@@ -366,6 +366,23 @@ def _early(handler) -> bool:
     return getattr(handler, "slidingmode_early", False)
 
 
+class _QuietAfterAnInterrupt:
+    """The console script's ``sys.unraisablehook``: Python's own, until ``main`` has ended a
+    command on a Ctrl-C or a SIGTERM (its one line said). After that, an object the interrupted
+    code left half-built can fail in its ``__del__`` when collected (pyparsing's, interrupted
+    while matplotlib built its mathtext parser: an ``AttributeError`` traceback printed after
+    the line, seen once), which says nothing the line does not."""
+
+    ended = False
+
+    def __call__(self, unraisable) -> None:
+        if not self.ended:
+            sys.__unraisablehook__(unraisable)
+
+
+_after_interrupt = _QuietAfterAnInterrupt()
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     import threading
@@ -400,9 +417,11 @@ def main(argv: list[str] | None = None) -> int:
                 return args.fn(args, fb)
             return args.fn(args)
     except KeyboardInterrupt:
+        _after_interrupt.ended = True
         print("slidingmode: interrupted", file=sys.stderr)
         return 130
     except Terminated:
+        _after_interrupt.ended = True
         print("slidingmode: terminated", file=sys.stderr)
         return 143
     except BrokenPipeError:
@@ -430,6 +449,7 @@ _FREEZE_AT_EXIT = {"reproduce", "run", "bench", "scenario", "list", "loop", "rob
 
 def entry() -> None:
     """The ``slidingmode`` console script."""
+    sys.unraisablehook = _after_interrupt
     code = main()
     if code not in (130, 143):
         # the command's work is done and said: a Ctrl-C or SIGTERM from here on is ignored. During
