@@ -348,31 +348,24 @@ def check(n, src, b):
     return out, sym_eigmin(src, work)
 
 
-@njit
-def sized2(src, b):
-    M = stack_matrix(2, 2)
-    for i in range(2):
-        for j in range(2):
-            M[i, j] = src[i, j]
-    out, work = np.zeros(2), np.zeros(4)
-    solve_spd(M, b, out, work)
-    return out, sym_eigmin(M, work)
+def sized(n):
+    @njit
+    def solve(src, b):
+        M = stack_matrix(n, n)  # n: a constant of the closure, as N is of a generated loop
+        for i in range(n):
+            for j in range(n):
+                M[i, j] = src[i, j]
+        out, work = np.zeros(n), np.zeros(n * n)
+        solve_spd(M, b, out, work)
+        return out, sym_eigmin(M, work)
 
-
-@njit
-def sized7(src, b):
-    M = stack_matrix(7, 7)
-    for i in range(7):
-        for j in range(7):
-            M[i, j] = src[i, j]
-    out, work = np.zeros(7), np.zeros(49)
-    solve_spd(M, b, out, work)
-    return out, sym_eigmin(M, work)
+    return solve
 
 
 rng = np.random.default_rng(5)
 report = {}
-for n, fn in ((2, sized2), (7, sized7)):
+for n in (2, 7):
+    fn = sized(n)
     a = rng.normal(size=(n, n))
     src, b = a @ a.T + n * np.eye(n), rng.normal(size=n)
     with event.install_recorder("numba:compile") as rec:
