@@ -52,9 +52,8 @@ def _units_attr(unit: str, joint_types, n: int) -> str:
 
 
 def _joint_coords(n: int, joint_types) -> dict:
-    types = tuple(joint_types) or ("revolute",) * n
     return {"joint": ("joint", np.arange(1, n + 1), {"long_name": "joint number"}),
-            "joint_type": ("joint", np.array(types, dtype=object),
+            "joint_type": ("joint", np.array(joint_types, dtype=object),
                            {"long_name": "joint type: revolute, continuous (rad, N m) or prismatic (m, N)"})}
 _ENCODING = {"zlib": True, "complevel": 1, "shuffle": True}  # fast, and several times smaller than raw
 

@@ -140,7 +140,7 @@ class SimulationResult:
     so that ``gamma - gamma_hat`` is the observer error of eq (37). ``z`` is the observer's state,
     ``xc`` the controller's (e.g. adaptive gains). ``joint_types``: the plant's, per joint
     ``"revolute"``, ``"continuous"`` or ``"prismatic"`` (the units of its signals: rad or m, N m
-    or N; empty: all revolute).
+    or N; given empty, all revolute).
     """
 
     t: np.ndarray
@@ -162,8 +162,8 @@ class SimulationResult:
     joint_types: tuple = ()
 
     def __post_init__(self):
-        self.joint_types = tuple(self.joint_types)
-        if self.joint_types and len(self.joint_types) != self.q.shape[1]:
+        self.joint_types = tuple(self.joint_types) or ("revolute",) * self.q.shape[1]
+        if len(self.joint_types) != self.q.shape[1]:
             raise ValueError(f"joint_types has {len(self.joint_types)} entries for {self.q.shape[1]} joints")
 
     @property
