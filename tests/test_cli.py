@@ -127,6 +127,12 @@ def test_a_scenario_with_a_users_law_and_a_urdf_arm(tmp_path):
     assert set(t.controller) == {"mine"} and list(t.joint) == [1, 2, 3, 4, 5]
     dumped = (tmp_path / "o" / "scenario.toml").read_text()
     assert f'urdf = "{(tmp_path / "arm.urdf").resolve()}"' in dumped and 'law = "user_rnftsmc:UserRNFTSMC"' in dumped
+    # the same loop with a force limit the lift (joint 1, prismatic) exceeds at once: a force, in N
+    hot = tmp_path / "hot.toml"
+    hot.write_text(f.read_text().replace("dt = 1e-4", "dt = 1e-4\nmax_torque = 1e-3"))
+    res = _cli("run", str(hot), "--out", str(tmp_path / "o3"), "--no-figures", cwd=tmp_path.parent)
+    assert res.returncode == 1 and "simulation diverged at t = 0 s: force of joint 1 exceeded max_torque = 0.001" in \
+        res.stderr, res.stderr
     bad = tmp_path / "bad.toml"
     bad.write_text(f.read_text().replace("user_rnftsmc:UserRNFTSMC", "user_rnftsmc:UserRNFTSM"))
     res = _cli("run", str(bad), "--out", str(tmp_path / "o2"))

@@ -665,6 +665,17 @@ def test_a_prismatic_joint_is_in_m_and_n_in_the_figures_and_the_file(sun2022_run
     assert [ax.get_ylabel() for ax in fig.axes] == [f"z[{k + 1}]" for k in range(6)]
     with pytest.raises(ValueError, match="joint_types has 1 entries for 2 joints"):
         replace(r, joint_types=("prismatic",))
+    # report.md's units too: the theory section's eq (15) table, per joint where they differ
+    from slidingmode.report import render
+    from slidingmode.results import units_text
+    from slidingmode.theory import theory_jobs
+
+    nominal = theory_jobs(sun2022_run.scenario)["nominal"].run()  # the scenario's loop, 20 s on the nominal plant
+    assert "e_i(t_r) (rad)" in render(sun2022_run, {"nominal": nominal})
+    text = render(mixed, {"nominal": replace(nominal, joint_types=("prismatic", "revolute"))})
+    assert "e_i(t_r) (m; rad for joint 2)" in text and "< 0.0001 m; rad for joint 2 (eq 15" in text  # a tie: joint 1 first
+    assert units_text("N m s-1", ("prismatic", "revolute", "prismatic")) == "N/s; N m/s for joint 2"
+    assert units_text("rad s-2", ("prismatic",) * 3) == "m/s^2"
 
 
 def test_a_chains_joint_types_reach_its_plant():

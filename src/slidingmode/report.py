@@ -12,10 +12,11 @@ import numpy as np
 
 from slidingmode import theory
 from slidingmode.control import TSMC, RobustSat, Sign
+from slidingmode.results import units_text
 
 PAPER_THREE = ("rnftsmc", "yang2011", "boukattaya2018")
 THEORY_S_TOL = 1e-4  # ||S||: above the O(H dt) chattering of a sign switch at dt = 1e-4
-THEORY_E_TOL = 1e-4  # rad
+THEORY_E_TOL = 1e-4  # rad (m at a prismatic joint)
 THEORY_WINDOW = 2.0  # s: the regions of eqs (35)/(45) are compared with sup ||S|| over t >= this
 
 
@@ -177,9 +178,10 @@ def theory_section(sc, results: dict, truns: dict, base_id: str = "rnftsmc") -> 
         if not any(_finite(r["t_reach"]) for r in rows):
             out += ["Not computable: the nominal run does not reach the manifold.", ""]
         else:
-            out += [f"From the simulated reaching time to |e_i| < {THEORY_E_TOL:g} rad (eq 15 integrated from |e_i(t_r)| "
-                    "down to that tolerance; to 0 in the last column).", "",
-                    "| joint | t_r (s) | e_i(t_r) (rad) | eq (15) to tol (s) | simulated (s) | diff | eq (15) to 0 (s) |",
+            rad = units_text("rad", nominal.joint_types)
+            out += [f"From the simulated reaching time to |e_i| < {THEORY_E_TOL:g} {rad} (eq 15 integrated from "
+                    "|e_i(t_r)| down to that tolerance; to 0 in the last column).", "",
+                    f"| joint | t_r (s) | e_i(t_r) ({rad}) | eq (15) to tol (s) | simulated (s) | diff | eq (15) to 0 (s) |",
                     "|---|---|---|---|---|---|---|"]
             for r in rows:
                 sim = r["simulated"]
@@ -322,13 +324,14 @@ def render(run, truns: dict | None = None, command: str = "") -> str:
             first = [math.nan if x is None else x for x in dg["guard_first_time"]]
             t1 = min(1.0, 0.5 * float(r.t[-1]))
             term = tsmc_singular_term(s.controller, r, t1)
+            nm = units_text("N m", r.joint_types)
             joints = " / ".join(str(j + 1) for j in range(r.n_joints))
             lines.append(
                 f"- {s.label}: the guard |e_i| >= {dg['guard_e_floor']:g} acted at {dg['guard_evaluations']} stage "
                 f"evaluations (joint {joints}), first at t = {_v(first)} s. The singular term k3 beta1 |e|^(beta1-1) "
-                f"|edot| of eq (22) peaks at {_v(term)} rad/s^2 on the log after t = {t1:g} s; peak torque after "
-                f"t = {t1:g} s {_v(peak_torque_after(r, t1))} N m"
-                + (f", against {_v(peak_torque_after(run.results[ref], t1))} N m for NFTSMC, whose |e|^(alpha-1) "
+                f"|edot| of eq (22) peaks at {_v(term)} {units_text('rad s-2', r.joint_types)} on the log after "
+                f"t = {t1:g} s; peak torque after t = {t1:g} s {_v(peak_torque_after(r, t1))} {nm}"
+                + (f", against {_v(peak_torque_after(run.results[ref], t1))} {nm} for NFTSMC, whose |e|^(alpha-1) "
                    "(alpha > 1) has no singularity." if ref else "."))
         if kind == "paper":
             lines.append("On this benchmark the tracking error gets below the guard long after the transient, where "
@@ -372,7 +375,7 @@ def engine_section(run) -> list[str]:
     def diff(a, m):
         return (f"IAE {_v(100 * (mt.iae(m) - mt.iae(a)) / mt.iae(a))} %, ITAE "
                 f"{_v(100 * (mt.itae(m) - mt.itae(a)) / mt.itae(a))} % (per joint); largest difference in q "
-                f"{np.abs(m.q - a.q).max():.3g} rad")
+                f"{_v(np.abs(m.q - a.q).max(axis=0))} {units_text('rad', a.joint_types)} (per joint)")
 
     out += ["", f"MuJoCo against our loop with the same sampling: {diff(e['analytic_sampled'], e['mujoco'])}."]
     if "mujoco_fine" in e:

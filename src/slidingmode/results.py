@@ -33,7 +33,7 @@ SIGNALS = {
 }
 #: a prismatic joint's unit for each unit of :data:`SIGNALS` that is angular (positions in m,
 #: efforts in N)
-PRISMATIC_UNITS = {"rad": "m", "rad s-1": "m s-1", "rad s-2": "m s-2", "N m": "N"}
+PRISMATIC_UNITS = {"rad": "m", "rad s-1": "m s-1", "rad s-2": "m s-2", "N m": "N", "N m s-1": "N s-1"}
 STATES = {"z": "observer state", "xc": "controller state (e.g. adaptive gains)"}
 
 
@@ -42,6 +42,21 @@ def joint_units(unit: str, joint_types, n: int) -> list[str]:
     ``joint_types`` (empty: all revolute)."""
     types = tuple(joint_types) or ("revolute",) * n
     return [PRISMATIC_UNITS.get(unit, unit) if k == "prismatic" else unit for k in types]
+
+
+def units_text(unit: str, joint_types) -> str:
+    """``unit`` (a revolute joint's, as in :data:`SIGNALS`) in prose for the joints of
+    ``joint_types`` (empty: revolute): ``"rad"``, ``"m"``, or, for an arm with both kinds of
+    joint, the most joints' unit and the others' (``"rad; m for joint 1"``)."""
+    per = [u.replace(" s-1", "/s").replace(" s-2", "/s^2") for u in joint_units(unit, joint_types, len(joint_types))]
+    if not per:
+        return unit
+    base = max(dict.fromkeys(per), key=per.count)  # the most joints' unit (the first joint's on a tie)
+    rest: dict[str, list[str]] = {}
+    for j, u in enumerate(per):
+        if u != base:
+            rest.setdefault(u, []).append(str(j + 1))
+    return "; ".join([base] + [f"{u} for joint{'s' * (len(js) > 1)} {', '.join(js)}" for u, js in rest.items()])
 
 
 def _units_attr(unit: str, joint_types, n: int) -> str:

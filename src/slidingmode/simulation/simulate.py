@@ -329,7 +329,7 @@ def simulate(
     status, step, index, value = _interruptible(run, args, stop)
     t_end = time.perf_counter()
     if status == 1:
-        raise _diverged(t0 + step * options.dt, step, index, value, n, NZ, NC, options)
+        raise _diverged(t0 + step * options.dt, step, index, value, n, NZ, NC, options, plant.joint_types)
     if status == 2:
         raise KeyboardInterrupt("simulation stopped")
     rows = {name: L_sig[:, k] for k, name in enumerate(module.LOGGED)}
@@ -353,8 +353,9 @@ def _law_gains(law, n: int) -> tuple:
     return tuple(c.gains(n) for _, c in law.parts())
 
 
-def _diverged(t, step, index, value, n, nz, nc, options) -> SimulationDivergedError:
-    """The loop's divergence report (an index into the state, then the torque) as an exception."""
+def _diverged(t, step, index, value, n, nz, nc, options, joint_types=()) -> SimulationDivergedError:
+    """The loop's divergence report (an index into the state, then the torque) as an exception.
+    The message calls a prismatic joint's torque its force (``signal`` stays ``"torque"``)."""
     if index < 2 * n:
         kind, i, bound, name = (0 if index < n else 1), index % n, options.max_abs, "max_abs"
     elif index < 2 * n + nz + nc:
@@ -364,7 +365,8 @@ def _diverged(t, step, index, value, n, nz, nc, options) -> SimulationDivergedEr
     else:
         kind, i, bound, name = 4, index - 2 * n - nz - nc, options.max_torque, "max_torque"
     what = SIGNALS[kind]
-    where = f"{what} of joint {i + 1}" if kind in (0, 1, 4) else f"{what} {i + 1}"
+    prismatic = kind == 4 and i < len(joint_types) and joint_types[i] == "prismatic"
+    where = f"{'force' if prismatic else what} of joint {i + 1}" if kind in (0, 1, 4) else f"{what} {i + 1}"
     finite = math.isfinite(value)
     reason = f"exceeded {name} = {bound:g}" if finite else "became non-finite"
     return SimulationDivergedError(f"simulation diverged at t = {t:.6g} s: {where} {reason} (value {value!r})",

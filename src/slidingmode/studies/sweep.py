@@ -48,6 +48,7 @@ import numpy as np
 from slidingmode import metrics as mt
 from slidingmode._validate import ParameterError, integer
 from slidingmode.io import atomic_path, check_out, write_text
+from slidingmode.results import joint_units, units_text
 from slidingmode.sampling import KNOBS, Distribution, check_load_time, parse_sweep  # noqa: F401  (re-exported)
 from slidingmode.simulation import Job, SimulationDivergedError, compile_missing
 from slidingmode.simulation.batch import shared_loops
@@ -338,10 +339,17 @@ def sweep_figures(runs, envs: dict, sc, out: Path) -> dict[str, Path]:
     nd = int(runs["diverged"].sum())
     left_out = f"; {nd} diverged runs left out" if nd else ""
     n = sc.nominal.n_joints
-    for key, label in (("iae", "IAE (rad s)"), ("itae", "ITAE (rad s^2)"), ("chattering_index", "chattering (N m/s)")):
+    types = sc.plant.joint_types
+    rad, nm = joint_units("rad", types, n), [units_text("N m s-1", (k,)) for k in types]
+    for key, name in (("iae", "IAE"), ("itae", "ITAE"), ("chattering_index", "chattering")):
+        labels = [f"{name} ({nm[j] if key == 'chattering_index' else rad[j] + (' s' if key == 'iae' else ' s^2')})"
+                  for j in range(n)]
+        label = labels[0] if len(set(labels)) == 1 else name
         fig = Figure(figsize=(3.2 * n, 3.4))
         axes = fig.subplots(1, n, squeeze=False)
         for j in range(n):
+            if j == 0 or labels[j] != labels[0]:  # the first joint's, and another where its unit differs
+                axes[0, j].set_ylabel(labels[j])
             col = f"{key}_{j + 1}"
             data = [ok.loc[ok["controller"] == c, col].to_numpy(float) if col in ok else np.zeros(0) for c in ids]
             data = [x[np.isfinite(x)] for x in data]
@@ -350,7 +358,6 @@ def sweep_figures(runs, envs: dict, sc, out: Path) -> dict[str, Path]:
             axes[0, j].tick_params(axis="x", labelrotation=60, labelsize=6)
             if any(np.any(x > 0) for x in data):
                 axes[0, j].set_yscale("log")
-        axes[0, 0].set_ylabel(label)
         fig.suptitle(f"{sc.name}: {label} over {runs['sample'].nunique()} samples{left_out}", fontsize=9)
         fig.subplots_adjust(bottom=0.3, wspace=0.35)
         p = out / f"sweep_{key}.png"
@@ -376,7 +383,7 @@ def sweep_figures(runs, envs: dict, sc, out: Path) -> dict[str, Path]:
         ax.legend(fontsize=6)
     ax.set_title(f"{sc.name}: |e| envelope{left_out}", fontsize=9)
     ax.set_xlabel("t (s)")
-    ax.set_ylabel("max_i |e_i| (rad): median, 5-95 %")
+    ax.set_ylabel(f"max_i |e_i| ({' or '.join(dict.fromkeys(rad))}): median, 5-95 %")
     fig.subplots_adjust(bottom=0.15)
     p = out / "sweep_envelope.png"
     with atomic_path(p) as tmp:
