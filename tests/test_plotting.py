@@ -405,6 +405,14 @@ def test_fig8_draws_the_observers_estimate_against_the_true_disturbance(sun2022_
         plotting.figure(run, "fig8", ["nftsmc", "smc"])
 
 
+def test_a_figure_set_without_a_sliding_variable_or_an_observer_skips_figs_7_and_8(sun2022_run, tmp_path):
+    """Computed torque alone (`--only ctc_pd`): Figs 2-6 are drawn, 7 and 8 have nothing to show
+    and are left out, not an error after the whole run."""
+    drawn = plotting.figure_sets(sun2022_run, [(tmp_path, ["ctc_pd"], ("png",))], workers=1)[0]
+    assert sorted(drawn) == [f"fig{k}.png" for k in range(2, 7)]
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(drawn)
+
+
 def test_pdfs_embed_truetype_fonts_not_type3(sun2022_run, tmp_path):
     """Type 42 (TrueType) fonts: journals refuse Type 3. Each PDF of a figure set, and a
     figure saved by save()."""

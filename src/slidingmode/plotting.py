@@ -1054,7 +1054,7 @@ def figure_sets(run, sets, workers: int = 1, keys: Sequence[str] | None = None,
     ``(out, controllers, formats)`` in ``sets`` as ``out/<key>.<ext>``, with ``workers``
     processes (:func:`pool_start_method`). Fig 8 is written for a set whose controllers include
     one with an observer, and only once for the same observers (reproduce's ``extended/`` would
-    repeat the main set's).
+    repeat the main set's); Fig 7 for a set with a sliding variable.
 
     The figures are grouped by canvas structure (:func:`_chunks`) and dealt to the workers so
     that the last one finishes first (:func:`_deal`): each worker, a single-process pool of its
@@ -1078,6 +1078,8 @@ def figure_sets(run, sets, workers: int = 1, keys: Sequence[str] | None = None,
                 if not obs or obs in seen_observers:
                     continue
                 seen_observers.add(obs)
+            if key == "fig7" and all(_surface(run, c) is None for c in ids):
+                continue  # no sliding variable to draw (e.g. computed torque alone)
             items.append((i, key, ids))
     costs = [_estimate(run, key, ids, sets[i][2]) for i, key, ids in items]
     tasks = _chunks(costs, [structure(run, key, ids) for _, key, ids in items], max(workers, 1))
