@@ -224,6 +224,15 @@ def test_the_mujoco_comparison_runs_our_loop_with_sampled_control(sun2022):
 
     out = mujoco_comparison(replace(sun2022, horizon=0.3))
     assert set(out) == {"analytic_sampled", "mujoco"}
+    # a run of the comparison that diverges says which one (the CLI then writes the controllers' files)
+    from slidingmode.errors import SimulationDivergedError
+
+    hot = replace(sun2022, horizon=0.3, options=replace(sun2022.options, max_torque=1.0))
+    with pytest.raises(SimulationDivergedError, match=r"^controller 'rnftsmc', MuJoCo comparison \(our loop, "
+                       r"dt = 0.0001 s\): simulation diverged at t = 0 s: torque of joint \d exceeded max_torque = 1 "
+                       ) as info:
+        mujoco_comparison(hot)
+    assert info.value.controller == "rnftsmc" and info.value.signal == "torque" and info.value.t == 0.0
     assert out["analytic_sampled"].stats["control_period"] == 1e-3
     np.testing.assert_allclose(metrics.iae(out["mujoco"]), metrics.iae(out["analytic_sampled"]), rtol=1e-2)
 

@@ -47,6 +47,7 @@ def _command_line(argv) -> str:
 
 
 def _run(args, fb, argv) -> int:
+    from slidingmode.errors import ScenarioError, SimulationDivergedError
     from slidingmode.experiment import format_table, mujoco_comparison, run_scenario, table1_rows, write_outputs
     from slidingmode.io import check_out
     from slidingmode.simulation.batch import missing_loops
@@ -59,6 +60,9 @@ def _run(args, fb, argv) -> int:
     if only:
         for cid in only:
             sc.controller(cid)
+    if args.mujoco and "rnftsmc" not in [c.id for c in sc.controllers]:  # before any work
+        raise ScenarioError(f"--mujoco compares the controller 'rnftsmc', which scenario {sc.name!r} does not have",
+                            "controller", "a controller id", "rnftsmc")
     from slidingmode.experiment import scenario_jobs
 
     specs = sc.controllers if not only else [sc.controller(c) for c in only]
@@ -80,7 +84,10 @@ def _run(args, fb, argv) -> int:
         return 1
     if args.mujoco:
         fb.phase("running rnftsmc with MuJoCo as the true plant")
-        run.engines = mujoco_comparison(sc)
+        try:
+            run.engines = mujoco_comparison(sc)
+        except SimulationDivergedError as exc:  # the controllers' files are written all the same
+            run.failed["mujoco comparison"] = exc
     fb.phase("drawing figures and writing files" if not args.no_figures else "writing files")
     paths = write_outputs(run, out, figures=not args.no_figures, command=_command_line(argv))
     if run.results:

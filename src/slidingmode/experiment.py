@@ -86,11 +86,20 @@ def mujoco_comparison(sc: Scenario, cid: str = "rnftsmc", control_period: float 
     stages). Keys: ``analytic_sampled``, ``mujoco``; with ``refine`` > 1 (default: 5 when the
     scenario's dt exceeds 1e-4 s, else none) also ``analytic_fine`` and ``mujoco_fine``, the same
     pair at ``dt / refine``, which shows how much of the difference is the integration step
-    (MuJoCo holds friction and the disturbance over its step)."""
+    (MuJoCo holds friction and the disturbance over its step). A run that diverges raises its
+    :class:`~slidingmode.errors.SimulationDivergedError`, attributed to ``cid`` and saying which
+    run of the comparison it was."""
     from dataclasses import replace
 
     from slidingmode.simulation import simulate
     from slidingmode.simulation.mujoco_sim import simulate_mujoco
+
+    def attributed(what, fn, *args, **kw):
+        try:
+            return fn(*args, **kw)
+        except SimulationDivergedError as exc:
+            fields = {k: getattr(exc, k) for k in exc._fields} | {"controller": cid}
+            raise type(exc)(f"controller {cid!r}, MuJoCo comparison ({what}): {exc}", **fields) from None
 
     spec = sc.controller(cid)
     # the run's own loop, with sampled control: not the scenario's (continuous) loop, since the
@@ -100,9 +109,10 @@ def mujoco_comparison(sc: Scenario, cid: str = "rnftsmc", control_period: float 
     for suffix, dt in (("sampled", sc.options.dt), ("fine", sc.options.dt / refine))[: 1 + (refine > 1)]:
         opts = replace(sc.options, dt=dt, control_period=control_period)
         kw = dict(q0=sc.q0, qd0=sc.qd0, horizon=sc.horizon, observer=spec.observer, options=opts)
-        out[f"analytic_{suffix}"] = simulate(sc.plant, sc.nominal, spec.controller, sc.reference, **kw)
-        out["mujoco" if suffix == "sampled" else "mujoco_fine"] = simulate_mujoco(
-            sc.plant, sc.nominal, spec.controller, sc.reference, **kw)
+        args = (sc.plant, sc.nominal, spec.controller, sc.reference)
+        out[f"analytic_{suffix}"] = attributed(f"our loop, dt = {dt:g} s", simulate, *args, **kw)
+        out["mujoco" if suffix == "sampled" else "mujoco_fine"] = attributed(
+            f"MuJoCo, dt = {dt:g} s", simulate_mujoco, *args, **kw)
     return out
 
 
