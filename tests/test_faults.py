@@ -6,6 +6,7 @@ Interrupts are real signals to a real ``slidingmode`` process; the full and read
 real (small tmpfs mounts) where this process may mount them (root), else the test is skipped
 and the injected-error test below covers the same path."""
 
+import contextlib
 import os
 import signal
 import subprocess
@@ -13,6 +14,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from slidingmode.scenario import load_scenario
@@ -225,6 +227,54 @@ def test_a_full_disk_is_one_line_and_leaves_the_earlier_run(warm, tmp_path):
         assert len(lines) == 1 and "No space left on device" in lines[0] and str(disk) in lines[0], big.stderr
         assert {p.name: p.read_bytes() for p in out.iterdir()} == before  # all old, not a mix
         assert _leftovers(disk) == []
+    finally:
+        _umount(disk)
+
+
+def test_a_pdf_on_a_full_disk_is_the_disk_error(tmp_path):
+    """matplotlib's PDF writer, when the disk fills up, often fails again in its clean-up (an
+    AttributeError or a zlib error raised while handling the OSError): still one OutputError
+    naming the file, and no temporary file left. A plain bug stays itself."""
+    import errno
+
+    from matplotlib.figure import Figure
+
+    from slidingmode import io
+    from slidingmode.errors import OutputError
+
+    def fails_in_clean_up():
+        try:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        except OSError:
+            raise AttributeError("'Stream' object has no attribute 'pos'") from None
+
+    with pytest.raises(OutputError, match=r"writing .*fig.pdf failed: No space left on device"):
+        with io.atomic_path(tmp_path / "fig.pdf"):
+            fails_in_clean_up()
+    with pytest.raises(AttributeError, match="a bug"):
+        with io.atomic_path(tmp_path / "fig.pdf"):
+            raise AttributeError("a bug")
+    assert _leftovers(tmp_path) == []
+    disk = tmp_path / "disk"
+    if not _mount_tmpfs(disk, "400k"):
+        pytest.skip("cannot mount a tmpfs here (needs root)")
+    try:
+        fig = Figure()
+        fig.subplots().plot(np.random.default_rng(1).random(5000))
+        kinds = set()
+        for fill in range(0, 400, 23):  # the disk fills up at every stage of the PDF
+            for p in disk.iterdir():
+                p.unlink()
+            with contextlib.suppress(OSError):
+                (disk / "fill").write_bytes(b"x" * fill * 1024)
+            try:
+                with io.atomic_path(disk / "fig.pdf") as tmp:
+                    fig.savefig(tmp, format="pdf")
+            except OutputError as exc:
+                kinds.add("OutputError")
+                assert "No space left on device" in str(exc), exc
+            assert [p.name for p in disk.iterdir() if p.suffix == ".tmp"] == []
+        assert "OutputError" in kinds
     finally:
         _umount(disk)
 

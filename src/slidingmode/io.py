@@ -65,6 +65,20 @@ def _fail(exc: OSError, what: str, path) -> OutputError:
     return OutputError(f"{what} {path} failed: {exc.strerror or exc}", str(path))
 
 
+def _os_error(exc: BaseException) -> OSError | None:
+    """The file system's error behind ``exc``: ``exc`` itself, or one it was raised while
+    handling (matplotlib's PDF writer, on a full disk, fails again in its clean-up with an
+    AttributeError or a zlib error); None if there is none or it is already an OutputError."""
+    seen = 0
+    while exc is not None and seen < 8:
+        if isinstance(exc, OutputError):
+            return None
+        if isinstance(exc, OSError):
+            return exc
+        exc, seen = exc.__cause__ or exc.__context__, seen + 1
+    return None
+
+
 @contextlib.contextmanager
 def atomic_path(path: str | Path):
     """Yield a temporary path beside ``path``; on success rename it over ``path``."""
@@ -82,8 +96,8 @@ def atomic_path(path: str | Path):
     except BaseException as exc:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
-        if isinstance(exc, OSError) and not isinstance(exc, OutputError):
-            raise _fail(exc, "writing", path) from None
+        if (os_exc := _os_error(exc)) is not None:
+            raise _fail(os_exc, "writing", path) from None
         raise
 
 
@@ -178,6 +192,6 @@ def staged(out: str | Path):
                 os.replace(tmp, target)
     except BaseException as exc:
         shutil.rmtree(tmp, ignore_errors=True)
-        if isinstance(exc, OSError) and not isinstance(exc, OutputError):
-            raise _fail(exc, "writing", out) from None
+        if (os_exc := _os_error(exc)) is not None:
+            raise _fail(os_exc, "writing", out) from None
         raise
