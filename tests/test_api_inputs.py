@@ -31,6 +31,11 @@ def _simulate(**kw):
     ({"q0": [[0.8, 1.5]]}, "q0 must have 2 entries (one per joint), got 1"),
     ({"controller": sm.NFTSMC}, "controller must be a slidingmode ControlLaw"),
     ({"observer": "ndob"}, "observer must be a slidingmode Observer or None, got str"),
+    ({"nominal": PLANT}, "nominal must be an arm model (e.g. slidingmode.TwoLinkArm, or a robot's SerialChain), got "
+                         "TruePlant (the nominal model is the TruePlant's model"),
+    ({"nominal": "arm2"}, "nominal must be an arm model (e.g. slidingmode.TwoLinkArm, or a robot's SerialChain), got str"),
+    ({"nominal": None}, "nominal must be an arm model"),
+    ({"horizon": 1e12}, "horizon: a log of 1e+15 instants would take about"),
 ])
 def test_a_bad_argument_of_simulate_is_a_parameter_error(kw, says):
     with pytest.raises(ParameterError) as info:

@@ -54,6 +54,10 @@ def test_bad_value_is_named():
     d["initial"]["q"] = [0.8]
     with pytest.raises(ScenarioError, match=r"initial.q must have 2 entries"):
         scenario_from_dict(d)
+    d = _base()
+    d["simulation"]["horizon"] = 1e12  # a log of 1e15 instants: refused before it is allocated
+    with pytest.raises(ScenarioError, match=r"^simulation.horizon: a log of 1e\+15 instants would take about .* GiB"):
+        scenario_from_dict(d)
 
 
 def test_a_users_class_with_a_builtins_id_does_not_replace_the_builtin():

@@ -365,6 +365,7 @@ def scenario_from_dict(d: dict, name: str = "scenario", folder=None, origin: str
         raise ScenarioError("nominal: 'scale' belongs to the plant (the nominal model is what the controller knows)",
                             "nominal.scale", "absent", d["nominal"]["scale"])
     n = nominal.n_joints
+    _wrap("simulation", options.check_log, horizon, n)
     _wrap("simulation", options.knobs, n)  # per-joint settings (torque_limit, q_noise, q_quantum): n of them
     plant, plant_spec = _parse_plant(d["plant"], nominal, nominal_spec, horizon, options.dt, folder)
     if plant.n_joints != n:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 import threading
 import time
 from dataclasses import dataclass, field
@@ -30,7 +31,10 @@ class SimOptions:
     - ``control_period``: ``None`` for continuous-time control (controller and observer
       evaluated at every RK stage, the reference mode); a period (s) that is a whole multiple
       of ``dt`` for sampled-data control with a zero-order hold.
-    - ``log_interval``: logging period (s), a whole multiple of ``dt`` (default 1 ms).
+    - ``log_interval``: logging period (s), a whole multiple of ``dt`` (default 1 ms). The log
+      always holds the first and the last instant (one longer than the horizon logs just those:
+      metrics are computed on the log, so they are then coarse). A log that would not fit in half
+      of the machine's memory is refused before the run.
     - Divergence bounds, checked after every step (a non-finite value always stops the run):
       ``max_abs`` for joint positions and velocities, ``max_state`` for observer and controller
       states, ``max_torque`` for the torque.
@@ -123,6 +127,22 @@ class SimOptions:
     def limits(self) -> np.ndarray:
         return np.array([self.max_abs, self.max_state, self.max_torque], dtype=np.float64)
 
+    def check_log(self, horizon: float, n: int) -> None:
+        """Refuse a log of ``n`` joints over ``horizon`` that would not fit in half of this
+        machine's memory (a horizon of 1e12 s at 1 ms), before it is allocated. (A log interval
+        longer than the horizon is a log of the first and the last instant: a short run's.)"""
+        rows = math.floor(horizon / self.log_interval) + 2
+        need = rows * (1 + 11 * n) * 8  # the time, the state and the logged signals, in float64
+        try:
+            have = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+        except (AttributeError, ValueError, OSError):  # not on this platform
+            return
+        if need > have / 2:
+            raise ParameterError(f"horizon: a log of {rows:.3g} instants would take about {need / 2**30:.3g} GiB, more "
+                                 f"than half of this machine's {have / 2**30:.3g} GiB; raise log_interval (now "
+                                 f"{self.log_interval:g} s) or shorten the horizon, got {horizon!r}", "horizon",
+                                 "a log that fits in memory", horizon)
+
     def steps_per(self, name: str, period: float) -> int:
         k = period / self.dt
         kr = round(k)
@@ -200,7 +220,12 @@ def check_run(plant, nominal, controller, reference, observer, q0, qd0, horizon,
     if not isinstance(plant, TruePlant):
         raise ParameterError(f"plant must be a TruePlant, got {type(plant).__name__}", "plant", "a TruePlant", plant)
     n = plant.n_joints
-    if getattr(nominal, "n_joints", None) != n:
+    if not isinstance(getattr(nominal, "n_joints", None), int) or not hasattr(nominal, "with_params"):
+        hint = " (the nominal model is the TruePlant's model, or a copy the controller knows)" \
+            if isinstance(nominal, TruePlant) else ""
+        raise ParameterError(f"nominal must be an arm model (e.g. slidingmode.TwoLinkArm, or a robot's SerialChain), "
+                             f"got {type(nominal).__name__}{hint}", "nominal", "an arm model", nominal)
+    if nominal.n_joints != n:
         raise ParameterError(f"nominal model has {getattr(nominal, 'n_joints', None)} joints, the plant has {n}",
                              "nominal", f"{n} joints", nominal)
     if not isinstance(controller, ControlLaw):
@@ -228,6 +253,7 @@ def check_run(plant, nominal, controller, reference, observer, q0, qd0, horizon,
     horizon = positive("horizon", horizon)
     nsteps = options.steps_per("horizon", horizon)
     log_every = options.steps_per("log_interval", options.log_interval)
+    options.check_log(horizon, n)
     ctrl_every = 0 if options.control_period is None else options.steps_per("control_period", options.control_period)
     return controller, observer, q0, qd0, horizon, nsteps, log_every, ctrl_every
 
