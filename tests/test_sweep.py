@@ -147,6 +147,24 @@ def test_killed_sweep_resumes_to_the_same_files(short, tmp_path):
         assert (killed / name).read_bytes() == (full / name).read_bytes(), name
 
 
+def test_a_drawn_load_time_is_recorded_as_it_is_applied():
+    """A normal whose mean is inside the run but whose tails are not: a draw before 0 or after the
+    horizon is applied at 0 or at the horizon, on the step grid, and recorded so (runs.parquet
+    said -0.196 s for a load step at 0 s)."""
+    from slidingmode.studies.sweep import draw_sample, perturbed_jobs
+
+    d = _short_dict()
+    d["sweep"] = {"load_time": {"normal": [1.0, 1.5]}}
+    sc = scenario_from_dict(d)
+    seen = []
+    for i in range(40):
+        t = draw_sample(sc, 3, i)["load_time"]
+        assert 0.0 <= t <= sc.horizon and abs(t / sc.options.dt - round(t / sc.options.dt)) < 1e-9
+        assert {job.plant.events[0].time for job in perturbed_jobs(sc, draw_sample(sc, 3, i))} == {t}
+        seen.append(t)
+    assert 0.0 in seen and sc.horizon in seen  # the tails were drawn, and clipped
+
+
 def test_a_load_time_distribution_past_the_horizon_is_refused(tmp_path):
     """A fixed event after the horizon is refused; so is a sweep drawing load steps there (each
     such draw was a sample without its load step, accepted silently). A scenario that keeps such

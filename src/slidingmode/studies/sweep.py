@@ -69,9 +69,18 @@ def draw_sample(sc, seed: int, i: int) -> dict:
             values[name] = d.draw(rng, n) if name in ("q0", "qd0") else float(d.draw(rng))
     for name in sorted(k for k in sc.sweep if k.startswith("plant.")):  # then single parameters, by name
         values[name] = float(sc.sweep[name].draw(rng))
+    if "load_time" in values:  # recorded as it is applied
+        values["load_time"] = _load_time(sc, values["load_time"])
     if np.any(np.asarray(sc.options.q_noise) > 0):
         values["noise_seed"] = int(np.random.SeedSequence(seed, spawn_key=(i, 1)).generate_state(1)[0])
     return values
+
+
+def _load_time(sc, t: float) -> float:
+    """A drawn load time as the run applies it: on the step grid and within ``[0, horizon]`` (a
+    normal's tail beyond the run is a load step at the start, or at the end: none)."""
+    dt = sc.options.dt
+    return min(max(round(t / dt) * dt, 0.0), sc.horizon)
 
 
 def perturbed_jobs(sc, values: dict) -> list[Job]:
@@ -102,8 +111,7 @@ def perturbed_jobs(sc, values: dict) -> list[Job]:
             changes = {next(iter(changes)): values["load_value"]}
         time = ev.time
         if "load_time" in values:
-            dt = sc.options.dt
-            time = min(max(round(values["load_time"] / dt) * dt, 0.0), sc.horizon)
+            time = _load_time(sc, values["load_time"])
         plant = replace(plant, events=(replace(ev, time=time, set=changes), *plant.events[1:]))
     q0 = tuple(np.add(sc.q0, values.get("q0", 0.0)))
     qd0 = tuple(np.add(sc.qd0, values.get("qd0", 0.0)))
