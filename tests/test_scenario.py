@@ -54,6 +54,11 @@ def test_bad_value_is_named():
     d["initial"]["q"] = [0.8]
     with pytest.raises(ScenarioError, match=r"initial.q must have 2 entries"):
         scenario_from_dict(d)
+    for name in ("../../escaped", "", " ", "..", "a/b"):  # the default output folder is results/<name>
+        d = _base()
+        d["name"] = name
+        with pytest.raises(ScenarioError, match=r"^name must be a non-empty name without a path separator"):
+            scenario_from_dict(d)
     d = _base()
     d["simulation"]["horizon"] = 1e12  # a log of 1e15 instants: refused before it is allocated
     with pytest.raises(ScenarioError, match=r"^simulation.horizon: a log of 1e\+15 instants would take about .* GiB"):

@@ -350,6 +350,10 @@ def scenario_from_dict(d: dict, name: str = "scenario", folder=None, origin: str
     for key in ("name", "description"):
         if key in d and not isinstance(d[key], str):
             raise ScenarioError(f"{key} must be a string, got {d[key]!r}", key, "a string", d[key])
+    if "name" in d and (d["name"].strip() in ("", ".", "..") or any(c in d["name"] for c in "/\\\0")):
+        # the default output folder is results/<name>: a name is one folder's, inside it
+        raise ScenarioError(f"name must be a non-empty name without a path separator (the default output folder "
+                            f"is results/<name>), got {d['name']!r}", "name", "a folder name", d["name"])
     sim = d["simulation"]
     _check(sim, "simulation", {"horizon"}, _SIM_KEYS - {"horizon"})
     cp = sim.get("control_period", 0.0)
