@@ -275,6 +275,10 @@ _ONE = ('<link name="a"/><link name="b"><inertial><mass value="1"/>'
     ("off_path", None, {"tip": "upper_arm", "controlled": ["lift", "elbow"]},
      r"controlled joint 'elbow' is not between the base and the tip link 'upper_arm'"),
     ("missing", "", {}, r"no such URDF file \(relative to "),
+    ("mimic", f'<robot name="x">{_ONE}<link name="c"><inertial><mass value="1"/><inertia ixx="1" iyy="1" izz="1" '
+     'ixy="0" ixz="0" iyz="0"/></inertial></link><joint name="j" type="continuous"><parent link="a"/><child link="b"/>'
+     '</joint><joint name="k" type="continuous"><parent link="b"/><child link="c"/><mimic joint="j" multiplier="2"/>'
+     '</joint></robot>', {}, r"joint 'k' mimics joint 'j' \(it is coupled to it, not actuated\): lock it"),
 ])
 def test_loader_errors_are_one_line_and_name_the_file(tmp_path, capfd, case, body, options, expected):
     if case == "missing":

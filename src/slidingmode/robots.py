@@ -660,6 +660,10 @@ def _build(urdf: Urdf, source, *, controlled, locked, lock_positions, tip, name)
                 raise ParameterError(f"{path}: every movable joint is locked: nothing to control")
         order = _serial_order(urdf, controlled, path)
         tip = urdf.joints[order[-1]].child
+    for j in order:  # a mimic joint moves with its leader: as a joint of its own the dynamics would be another arm's
+        if urdf.joints[j].mimic is not None:
+            raise ParameterError(f"{path}: joint {j!r} mimics joint {urdf.joints[j].mimic!r} (it is coupled to it, "
+                                 f"not actuated): lock it (locked = [{j!r}]) or remove its <mimic>")
     last = order[-1]
     if last not in urdf.movable_path_to(tip):
         raise ParameterError(f"{path}: the tip link {tip!r} is not carried by the last controlled joint {last!r}")
