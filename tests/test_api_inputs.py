@@ -36,6 +36,9 @@ def _simulate(**kw):
     ({"nominal": "arm2"}, "nominal must be an arm model (e.g. slidingmode.TwoLinkArm, or a robot's SerialChain), got str"),
     ({"nominal": None}, "nominal must be an arm model"),
     ({"horizon": 1e12}, "horizon: a log of 1e+15 instants would take about"),
+    ({"controller": CTRL.replace(**{k: v[:1] * 3 for k, v in CTRL._values.items() if isinstance(v, tuple)})},
+     "controller: NFTSMC has 3 joints, the arm has 2"),
+    ({"observer": sm.NDOB((1.0, 1.0, 1.0))}, "observer: NDOB has 3 joints, the arm has 2"),
 ])
 def test_a_bad_argument_of_simulate_is_a_parameter_error(kw, says):
     with pytest.raises(ParameterError) as info:

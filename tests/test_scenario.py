@@ -54,6 +54,11 @@ def test_bad_value_is_named():
     d["initial"]["q"] = [0.8]
     with pytest.raises(ScenarioError, match=r"initial.q must have 2 entries"):
         scenario_from_dict(d)
+    d = _base()
+    d["controllers"][0]["K1"] = [1.0, 1.0, 1.0]  # the arm's joints decide, not the first list read
+    with pytest.raises(ScenarioError, match=r"^controllers.rnftsmc.K1 must have 2 entries \(one per joint of the arm\), "
+                                            r"got 3$"):
+        scenario_from_dict(d)
     for name in ("../../escaped", "", " ", "..", "a/b"):  # the default output folder is results/<name>
         d = _base()
         d["name"] = name

@@ -165,6 +165,18 @@ def test_a_drawn_load_time_is_recorded_as_it_is_applied():
     assert 0.0 in seen and sc.horizon in seen  # the tails were drawn, and clipped
 
 
+def test_a_drawn_load_value_the_plant_refuses_names_the_draw():
+    from slidingmode.studies.sweep import draw_sample, perturbed_jobs
+
+    d = _short_dict()
+    d["sweep"] = {"load_value": {"uniform": [-1.0, 1.0]}}  # the m2 of the load step: <= 0 in half the draws
+    sc = scenario_from_dict(d)
+    with pytest.raises(ParameterError, match=r"^sweep drew \{'load_value': -?[0-9.e-]+\}: plant.events\[0\].set.m2 "
+                                             r"must be > 0, got -"):
+        for i in range(20):
+            perturbed_jobs(sc, draw_sample(sc, 0, i))
+
+
 def test_a_load_time_distribution_past_the_horizon_is_refused(tmp_path):
     """A fixed event after the horizon is refused; so is a sweep drawing load steps there (each
     such draw was a sample without its load step, accepted silently). A scenario that keeps such

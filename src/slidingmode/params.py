@@ -325,10 +325,13 @@ class Component:
             values[k] = v
         self._set(values, prefix="")
 
-    def _set(self, values: dict, prefix: str) -> None:
+    def _set(self, values: dict, prefix: str, arm: int | None = None) -> None:
+        """Check and store ``values``; ``arm``: the arm's joint count where known (a scenario's),
+        which every per-joint list must match (else the first list sets it)."""
         cls = type(self)
         out = {}
-        n = None
+        n = arm
+        per = "one per joint of the arm" if arm is not None else "one per joint, as the other gains"
         for p in cls.params:
             field = f"{prefix}{p.name}"
             if p.name in values:
@@ -340,12 +343,13 @@ class Component:
             v = _coerce(p, field, v)
             if p.shape == "joint" and isinstance(v, tuple):
                 if n is not None and len(v) != n:
-                    raise ParameterError(f"{field} must have {n} entries (one per joint, as the other gains), got "
-                                         f"{len(v)}", field, f"{n} entries", v)
+                    raise ParameterError(f"{field} must have {n} entries ({per}), got {len(v)}", field,
+                                         f"{n} entries", v)
                 n = len(v)
             if p.kind == "component" and v.n_joints is not None:
                 if n is not None and v.n_joints != n:
-                    raise ParameterError(f"{field} is for {v.n_joints} joints, the other gains for {n}", field,
+                    raise ParameterError(f"{field} is for {v.n_joints} joints, "
+                                         f"{'the arm has' if arm is not None else 'the other gains for'} {n}", field,
                                          f"{n} joints", v.n_joints)
                 n = v.n_joints
             out[p.name] = v
@@ -527,7 +531,7 @@ class Component:
             values[p.name] = v
         obj = cls.__new__(cls)
         try:
-            obj._set(values, prefix=f"{path}.")
+            obj._set(values, prefix=f"{path}.", arm=n)
             return obj.resolved(n) if n is not None else obj
         except ParameterError as exc:
             if isinstance(exc, error):

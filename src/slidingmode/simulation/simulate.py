@@ -231,12 +231,12 @@ def check_run(plant, nominal, controller, reference, observer, q0, qd0, horizon,
     if not isinstance(controller, ControlLaw):
         raise ParameterError(f"controller must be a slidingmode ControlLaw, got {type(controller).__name__}",
                              "controller", "a ControlLaw", controller)
-    controller = controller.resolved(n)
+    controller = _resolved("controller", controller, n)
     observer = NoObserver() if observer is None else observer
     if not isinstance(observer, Observer):
         raise ParameterError(f"observer must be a slidingmode Observer or None, got {type(observer).__name__}",
                              "observer", "an Observer", observer)
-    observer = observer.resolved(n)
+    observer = _resolved("observer", observer, n)
     from slidingmode.reference import Reference
 
     if not isinstance(reference, Reference):
@@ -256,6 +256,14 @@ def check_run(plant, nominal, controller, reference, observer, q0, qd0, horizon,
     options.check_log(horizon, n)
     ctrl_every = 0 if options.control_period is None else options.steps_per("control_period", options.control_period)
     return controller, observer, q0, qd0, horizon, nsteps, log_every, ctrl_every
+
+
+def _resolved(field: str, component, n: int):
+    """``component.resolved(n)``, its error naming the argument."""
+    try:
+        return component.resolved(n)
+    except ParameterError as exc:
+        raise ParameterError(f"{field}: {exc}", field, exc.constraint, exc.value) from None
 
 
 def own_loop(plant, nominal, controller, reference, observer, options: SimOptions) -> Loop:

@@ -112,7 +112,12 @@ def perturbed_jobs(sc, values: dict) -> list[Job]:
         time = ev.time
         if "load_time" in values:
             time = _load_time(sc, values["load_time"])
-        plant = replace(plant, events=(replace(ev, time=time, set=changes), *plant.events[1:]))
+        try:
+            plant = replace(plant, events=(replace(ev, time=time, set=changes), *plant.events[1:]))
+        except ParameterError as exc:
+            drew = {k: values[k] for k in ("load_value", "load_time") if k in values}
+            raise ParameterError(f"sweep drew {drew}: plant.events[0].set.{exc}", "sweep.load_value",
+                                 exc.constraint, exc.value) from None
     q0 = tuple(np.add(sc.q0, values.get("q0", 0.0)))
     qd0 = tuple(np.add(sc.qd0, values.get("qd0", 0.0)))
     options = sc.options if "noise_seed" not in values else replace(sc.options, seed=int(values["noise_seed"]))
