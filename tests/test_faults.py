@@ -349,6 +349,9 @@ def test_output_files_follow_the_umask(tmp_path):
      "no controller 'rnftmsc' in scenario 'sun2022' (did you mean 'rnftsmc'?); it has rnftsmc, nftsmc, nftsmc_bl, tsmc, "
      "yang2011, boukattaya2018, ctc_pd, smc"),
     (["bench", "sun2022", "--repeat", "0"], 2, "repeat must be an integer >= 1, got 0"),
+    (["run", "sun2022", "--out", "LONG/x"], 2, f"the output folder LONG/x: the name {'a' * 24}... is 300 bytes long; "
+                                               "this file system takes 255 here"),
+    (["plot", "MISSING"], 2, "MISSING does not exist"),
 ])
 def test_bad_arguments_are_one_line_before_any_work(tmp_path, args, code, message):
     f = tmp_path / "a-file"
@@ -356,10 +359,14 @@ def test_bad_arguments_are_one_line_before_any_work(tmp_path, args, code, messag
     home = tmp_path / "home"
     home.mkdir()
     (home / "notes.txt").write_text("mine")
-    args = [a.replace("FILE", str(f)).replace("HOME", str(home)) for a in args]
+    names = {"{FILE}": str(f), "{HOME}": str(home), "LONG": str(tmp_path / ("a" * 300)), "MISSING": str(tmp_path / "no")}
+    args = [a.replace("FILE", str(f)).replace("HOME", str(home)).replace("LONG", names["LONG"])
+            .replace("MISSING", names["MISSING"]) for a in args]
     t0 = time.time()
     res = subprocess.run([*CLI, *args], capture_output=True, text=True, timeout=120, cwd=tmp_path)
-    want = message.replace("{FILE}", str(f)).replace("{HOME}", str(home))
+    want = message
+    for k, v in names.items():
+        want = want.replace(k, v)
     assert res.returncode == code
     assert res.stderr.strip().splitlines() == [f"slidingmode: error: {want}"], res.stderr
     assert (home / "notes.txt").read_text() == "mine" and f.read_text() == "x"

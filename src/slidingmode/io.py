@@ -125,6 +125,34 @@ def folder_kind(entries) -> tuple[str, str] | None:
     return None
 
 
+#: what staging adds to the output folder's name: ``.NAME.xxxxxxxx.tmp`` (and ``.NAME.old-xxxxxxxx``)
+_STAGING_CHARS = 14
+
+
+def _check_name_lengths(out: Path) -> None:
+    """Refuse a path with a name longer than the file system takes (the folder's own with the
+    characters its staging folder adds), before ``exists()`` fails on it with ENAMETOOLONG."""
+    parts = Path(os.path.abspath(out)).parts[1:]
+    probe = Path(os.path.abspath(out))
+    while probe != probe.parent:
+        try:
+            if probe.exists():
+                break
+        except OSError:  # a name too long for it (ENAMETOOLONG)
+            pass
+        probe = probe.parent
+    try:
+        name_max = os.pathconf(probe, "PC_NAME_MAX")
+    except (AttributeError, ValueError, OSError):
+        name_max = 255
+    for k, part in enumerate(parts):
+        limit = name_max - (_STAGING_CHARS if k == len(parts) - 1 else 0)
+        if len(os.fsencode(part)) > limit:
+            raise ParameterError(f"the output folder {out}: the name {part[:24]}... is {len(os.fsencode(part))} bytes "
+                                 f"long; this file system takes {limit} here", "out", f"names of at most {limit} bytes",
+                                 str(out))
+
+
 def check_out(out: str | Path, command: str = "run") -> Path:
     """``out`` as a folder the ``command`` (``run``, ``sweep``, ``tune``, ``study``) may write: not
     a file, not another command's results (a run replaces its folder and would delete them; a
@@ -132,6 +160,7 @@ def check_out(out: str | Path, command: str = "run") -> Path:
     (:class:`~slidingmode.errors.ParameterError`: a bad argument), and in a folder this process
     can write to (:class:`OutputError`: the environment)."""
     out = Path(out)
+    _check_name_lengths(out)
     if out.exists() and not out.is_dir():
         raise ParameterError(f"the output folder {out} is a file, not a folder", "out", "a folder", str(out))
     if out.is_dir():

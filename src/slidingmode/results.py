@@ -162,6 +162,9 @@ def load_run(folder):
     from slidingmode.scenario import load_scenario
 
     folder = Path(folder)
+    if not folder.is_dir():
+        what = "is a file, not a run folder" if folder.exists() else "does not exist"
+        raise ScenarioError(f"{folder} {what}", "folder", "a run folder", str(folder))
     for name in ("scenario.toml", "trajectories.nc"):
         if not (folder / name).is_file():
             raise ScenarioError(f"{folder} is not a run folder: it has no {name}", "folder", "a run folder",
