@@ -37,6 +37,9 @@ def test_batch_rejects_bad_input(sun2022):
         simulate_many([object()])
     with pytest.raises(ValueError, match="workers must be an integer >= 1, got 0"):
         simulate_many(_jobs(sun2022, 2), workers=0)
+    with pytest.raises(ValueError, match=r"^reduce must be picklable to run in the worker processes .* got <function "
+                                         r"test_batch_rejects_bad_input.<locals>.<lambda>"):
+        simulate_many(_jobs(sun2022, 2), workers=2, reduce=lambda r: 1)  # refused before the pool starts
 
 
 def test_bench_json_fields():

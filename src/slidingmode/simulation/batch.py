@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import pickle
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -228,6 +229,13 @@ def simulate_many(jobs: Sequence[Job], *, workers: int | None = None, reduce: Ca
     workers = default_workers() if workers is None else workers
     integer("workers", workers, 1)
     workers = min(workers, max(len(jobs), 1))
+    if reduce is not None and workers > 1 and len(jobs) > 1:
+        try:  # it goes to the worker processes by pickle
+            pickle.dumps(reduce)
+        except Exception as exc:  # noqa: BLE001  (pickle raises several kinds)
+            raise ParameterError(f"reduce must be picklable to run in the worker processes (a function defined at the "
+                                 f"top of a module, not a lambda or a nested function), or pass workers=1; got "
+                                 f"{reduce!r} ({type(exc).__name__})", "reduce", "picklable", reduce) from None
     items = [(job, loop, reduce) for job, loop in zip(jobs, loops, strict=True)]
     if workers == 1 or len(jobs) <= 1:
         outs = _run_chunk(items)
