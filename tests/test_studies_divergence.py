@@ -120,7 +120,8 @@ def test_a_diverging_trial_scores_the_penalty_and_records_the_divergence(tmp_pat
                              2, 1)[0]
         with pytest.raises(SimulationDivergedError) as exc:
             job.run()
-        assert (exc.value.signal, exc.value.t) == (row.diverged_signal, pytest.approx(row.diverged_t))
+        assert (exc.value.signal, exc.value.t, exc.value.index) == (row.diverged_signal, pytest.approx(row.diverged_t),
+                                                                    row.diverged_index)
 
 
 def test_ranking_report_says_how_many_runs_diverged():
@@ -186,7 +187,8 @@ def test_tuning_where_every_trial_diverged_writes_no_best_gains_and_exits_1(tmp_
                "--out", str(out))
     assert res.returncode == 1 and res.stdout == "", (res.stdout, res.stderr)
     assert res.stderr.strip().splitlines() == [
-        f"slidingmode: every trial of controller 'ctc_pd' diverged (2 of 2; trial 0 at t = 0 s, position): no best "
-        f"gains, no best.toml written; the trials are in {out / 'trials.csv'}"]
+        f"slidingmode: every trial of controller 'ctc_pd' diverged (2 of 2; trial 0 at t = 0 s, position of joint 1): "
+        f"no best gains, no best.toml written; the trials are in {out / 'trials.csv'}"]
     assert not (out / "best.toml").exists()
     assert (pd.read_csv(out / "trials.csv").diverged_runs == 1).all()
+    assert (pd.read_csv(out / "trials.csv").diverged_index == 1).all()  # q1 = 0.8 > max_abs

@@ -203,8 +203,11 @@ def _tune(args, fb) -> int:
     if res["all_diverged"]:
         first = res["first_diverged"]
         t = "" if first["diverged_t"] is None else f" at t = {first['diverged_t']:.6g} s"
+        what, i = first["diverged_signal"], first.get("diverged_index")
+        if i is not None:  # the joint, or the state's entry
+            what += f" of joint {i}" if what in ("position", "velocity", "torque") else f" {i}"
         print(f"slidingmode: every trial of controller {args.controller!r} diverged ({res['trials']} of "
-              f"{res['trials']}; trial {first['trial']}{t}, {first['diverged_signal']}): no best gains, no best.toml "
+              f"{res['trials']}; trial {first['trial']}{t}, {what}): no best gains, no best.toml "
               f"written; the trials are in {res['paths']['trials']}", file=sys.stderr)
         return 1
     print(f"{res['trials']} trials in {res['storage']}; best objective {res['best_value']:.6g} with "

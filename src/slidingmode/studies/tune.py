@@ -163,6 +163,7 @@ def evaluate(jobs: list, w: dict) -> dict:
     out = {"value": value if math.isfinite(value) else w["penalty"], "diverged": diverged}
     if first is not None:
         out["diverged_signal"] = first.signal
+        out["diverged_index"] = first.index
         out["diverged_t"] = None if first.t is None else float(first.t)
     return out
 
@@ -398,6 +399,8 @@ def run_tune(sc, cid: str, trials: int, out: str | Path, storage: str | None = N
                                 db_call("record a trial", trial.set_user_attr, "diverged_signal",
                                         res["diverged_signal"])
                                 db_call("record a trial", trial.set_user_attr, "diverged_t", res["diverged_t"])
+                                db_call("record a trial", trial.set_user_attr, "diverged_index",
+                                        res["diverged_index"])
                             db_call("tell a trial", study.tell, trial, res["value"], skip_if_finished=True)
                         except optuna.exceptions.UpdateFinishedTrialError:
                             pass
@@ -438,6 +441,7 @@ def run_tune(sc, cid: str, trials: int, out: str | Path, storage: str | None = N
     rows = [{"trial": i, "value": t.value, "diverged_runs": t.user_attrs.get("diverged_runs", 0),
              "diverged_signal": t.user_attrs.get("diverged_signal", ""),
              "diverged_t": t.user_attrs.get("diverged_t", math.nan),
+             "diverged_index": t.user_attrs.get("diverged_index"),
              **{f"params_{k}": v for k, v in sorted(t.params.items())}} for i, t in done]
     write_text(paths["trials"], pd.DataFrame(rows).to_csv(index=False))
     return {"best_value": best.value, "best_params": best.params, "best_trial": best_index, "trials": len(done),
@@ -445,7 +449,8 @@ def run_tune(sc, cid: str, trials: int, out: str | Path, storage: str | None = N
             "best_diverged_runs": best.user_attrs.get("diverged_runs", 0),
             "finite": math.isfinite(best.value) and best.value < w["penalty"], "all_diverged": all_diverged,
             "first_diverged": None if not all_diverged else
-            {"trial": done[0][0], **{k: done[0][1].user_attrs.get(k) for k in ("diverged_signal", "diverged_t")}}}
+            {"trial": done[0][0],
+             **{k: done[0][1].user_attrs.get(k) for k in ("diverged_signal", "diverged_t", "diverged_index")}}}
 
 
 def merge_controllers(sc, fragment_path: str | Path):
