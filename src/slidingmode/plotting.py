@@ -271,9 +271,22 @@ def _label(run, cid: str) -> str:
 
 def _tick_labels(ticks: Sequence[float]) -> tuple[str, ...]:
     """Plain labels with the decimals the ticks need (the same for all), a true minus sign, and
-    no offset or multiplier above the panel (where the titles are)."""
+    no offset or multiplier above the panel (where the titles are). Ticks below 1e-4 or from 1e6
+    in size (an observer's estimate of a disturbance that is zero to rounding, 1e-15) are in
+    scientific notation with the digits they need, 0 as 0."""
     ticks = list(ticks)
     scale = max([abs(v) for v in ticks] + [1e-300])
+
+    def exact(labels):
+        return all(abs(float(t.replace("\u2212", "-")) - v) <= 1e-6 * scale for t, v in zip(labels, ticks, strict=True))
+
+    if scale < 1e-4 or scale >= 1e6:
+        for digits in range(7):
+            labels = ["0" if v == 0.0 else f"{v:.{digits}e}".replace("e-0", "e-").replace("e+0", "e").replace("e+", "e")
+                      for v in ticks]
+            if exact(labels):
+                break
+        return tuple(t.replace("-", "\u2212") for t in labels)
     decimals = 0
     while decimals < 12 and any(abs(v * 10**decimals - round(v * 10**decimals)) > 1e-6 * scale * 10**decimals
                                 for v in ticks):

@@ -358,7 +358,7 @@ def sweep_figures(runs, envs: dict, sc, out: Path) -> dict[str, Path]:
         labels = [f"{name} ({nm[j] if key == 'chattering_index' else rad[j] + (' s' if key == 'iae' else ' s^2')})"
                   for j in range(n)]
         label = labels[0] if len(set(labels)) == 1 else name
-        fig = Figure(figsize=(3.2 * n, 3.4))
+        fig = Figure(figsize=(3.2 * n, 3.4), layout="constrained")  # room for the labels, none wasted
         axes = fig.subplots(1, n, squeeze=False)
         for j in range(n):
             if j == 0 or labels[j] != labels[0]:  # the first joint's, and another where its unit differs
@@ -372,12 +372,11 @@ def sweep_figures(runs, envs: dict, sc, out: Path) -> dict[str, Path]:
             if any(np.any(x > 0) for x in data):
                 axes[0, j].set_yscale("log")
         fig.suptitle(f"{sc.name}: {label} over {runs['sample'].nunique()} samples{left_out}", fontsize=9)
-        fig.subplots_adjust(bottom=0.3, wspace=0.35)
         p = out / f"sweep_{key}.png"
         with atomic_path(p) as tmp:
             fig.savefig(tmp, format="png", dpi=120)
         paths[f"sweep_{key}.png"] = p
-    fig = Figure(figsize=(7, 3.5))
+    fig = Figure(figsize=(7, 3.5), layout="constrained")
     ax = fig.subplots()
     drawn = False
     for c in ids:
@@ -397,7 +396,6 @@ def sweep_figures(runs, envs: dict, sc, out: Path) -> dict[str, Path]:
     ax.set_title(f"{sc.name}: |e| envelope{left_out}", fontsize=9)
     ax.set_xlabel("t (s)")
     ax.set_ylabel(f"max_i |e_i| ({' or '.join(dict.fromkeys(rad))}): median, 5-95 %")
-    fig.subplots_adjust(bottom=0.15)
     p = out / "sweep_envelope.png"
     with atomic_path(p) as tmp:
         fig.savefig(tmp, format="png", dpi=120)
