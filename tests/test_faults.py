@@ -373,6 +373,16 @@ def test_bad_arguments_are_one_line_before_any_work(tmp_path, args, code, messag
     assert time.time() - t0 < 30  # refused before any simulation
 
 
+@pytest.mark.parametrize("command", ["run", "sweep"])
+def test_an_empty_out_is_refused_not_taken_for_the_default(tmp_path, command):
+    res = subprocess.run([*CLI, command, "sun2022", "--out", ""], capture_output=True, text=True, timeout=120,
+                         cwd=tmp_path)
+    assert res.returncode == 2 and res.stderr.strip().splitlines() == [
+        f"slidingmode {command}: error: argument --out: must be a folder's path, got an empty one (see slidingmode "
+        f"{command} --help)"]
+    assert list(tmp_path.iterdir()) == []  # no results/ made
+
+
 def test_debug_shows_the_traceback(tmp_path):
     res = subprocess.run([*CLI, "--debug", "run", "sun2023"], capture_output=True, text=True, timeout=120)
     assert res.returncode == 2 and "Traceback" in res.stderr

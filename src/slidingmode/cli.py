@@ -38,6 +38,13 @@ def _load(source: str, extra: str | None = None):
     return sc
 
 
+def _folder(text: str) -> str:
+    """An ``--out`` value: a folder's path, not empty (an empty one would silently mean the default)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("must be a folder's path, got an empty one")
+    return text
+
+
 def _default_out(sc) -> str:
     return os.path.join("results", sc.name)
 
@@ -275,8 +282,8 @@ def parser() -> argparse.ArgumentParser:
         rp = sub.add_parser(name, help=help_, description=help_)
         rp.add_argument("scenario", help="a built-in scenario (sun2022, panda, ur5; see `slidingmode list scenarios`)"
                                          " or a scenario TOML file")
-        rp.add_argument("--out", metavar="DIR", help="output folder (default: results/NAME); an earlier run there "
-                                                     "is replaced only once the new one is complete")
+        rp.add_argument("--out", metavar="DIR", type=_folder, help="output folder (default: results/NAME); an earlier "
+                                                                   "run there is replaced only once the new one is complete")
         rp.add_argument("--no-figures", action="store_true", help="write the tables, trajectories and report only")
         rp.add_argument("--only", action="append", metavar="ID", help="run only this controller id (repeatable)")
         rp.add_argument("--add-controllers", metavar="FILE",
@@ -302,7 +309,7 @@ def parser() -> argparse.ArgumentParser:
                     help="Dask workers of a local cluster (default: one per core; 1: in this process, no Dask)")
     wp.add_argument("--scheduler", metavar="ADDRESS", help="use an existing Dask cluster, e.g. tcp://10.0.0.5:8786")
     wp.add_argument("--chunk", type=int, default=8, help="samples per saved chunk (the unit of resumption)")
-    wp.add_argument("--out", metavar="DIR", help="output folder (default: results/NAME-sweep)")
+    wp.add_argument("--out", metavar="DIR", type=_folder, help="output folder (default: results/NAME-sweep)")
     wp.add_argument("--no-figures", action="store_true", help="write the tables only")
     wp.add_argument("--add-controllers", metavar="FILE",
                     help="add the [[controllers]] of a TOML fragment; one with an id of the scenario replaces it")
@@ -319,11 +326,11 @@ def parser() -> argparse.ArgumentParser:
     tp.add_argument("--workers", type=int, default=None,
                     help="Dask workers of a local cluster (default: one per core; 1: in this process, no Dask)")
     tp.add_argument("--scheduler", metavar="ADDRESS", help="use an existing Dask cluster")
-    tp.add_argument("--out", metavar="DIR", help="output folder (default: results/NAME-tune)")
+    tp.add_argument("--out", metavar="DIR", type=_folder, help="output folder (default: results/NAME-tune)")
     tp.set_defaults(fn=_tune)
     yp = sub.add_parser("study", help="run a built-in study (resumable with the same --out)")
     yp.add_argument("study", choices=["sun2022-ranking"], help="the study")
-    yp.add_argument("--out", metavar="DIR", help="output folder (default: results/STUDY)")
+    yp.add_argument("--out", metavar="DIR", type=_folder, help="output folder (default: results/STUDY)")
     yp.add_argument("--trials", type=int, default=24, help="Optuna trials per controller (the same for all)")
     yp.add_argument("--samples", type=int, default=12, help="Monte Carlo samples per condition")
     yp.add_argument("--tune-samples", type=int, default=0,
