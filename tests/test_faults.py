@@ -240,17 +240,28 @@ def test_a_pdf_on_a_full_disk_is_the_disk_error(tmp_path):
     from matplotlib.figure import Figure
 
     from slidingmode import io
-    from slidingmode.errors import OutputError
+    from slidingmode.errors import OutputError, ParameterError
 
-    def fails_in_clean_up():
+    def fails_in_clean_up(kind, suppress=False):
         try:
             raise OSError(errno.ENOSPC, "No space left on device")
         except OSError:
-            raise AttributeError("'Stream' object has no attribute 'pos'") from None
+            if suppress:
+                raise kind("'Stream' object has no attribute 'pos'") from None
+            raise kind("'Stream' object has no attribute 'pos'")  # noqa: B904  (as matplotlib raises it)
 
-    with pytest.raises(OutputError, match=r"writing .*fig.pdf failed: No space left on device"):
-        with io.atomic_path(tmp_path / "fig.pdf"):
-            fails_in_clean_up()
+    import zlib
+
+    for kind in (AttributeError, zlib.error):
+        with pytest.raises(OutputError, match=r"writing .*fig.pdf failed: No space left on device"):
+            with io.atomic_path(tmp_path / "fig.pdf"):
+                fails_in_clean_up(kind)
+    # a bug, bad input or an interrupt raised while an OSError was handled stays itself
+    for kind, suppress in ((AttributeError, True), (TypeError, False), (KeyboardInterrupt, False),
+                           (ParameterError, False)):
+        with pytest.raises(kind):
+            with io.atomic_path(tmp_path / "fig.pdf"):
+                fails_in_clean_up(kind, suppress)
     with pytest.raises(AttributeError, match="a bug"):
         with io.atomic_path(tmp_path / "fig.pdf"):
             raise AttributeError("a bug")

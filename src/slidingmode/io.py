@@ -22,6 +22,7 @@ import shutil
 import stat
 import tempfile
 import uuid
+import zlib
 from pathlib import Path
 
 from slidingmode._signals import held
@@ -65,17 +66,23 @@ def _fail(exc: OSError, what: str, path) -> OutputError:
     return OutputError(f"{what} {path} failed: {exc.strerror or exc}", str(path))
 
 
+#: what a writer raises when it fails again while cleaning up after a failed write (matplotlib's
+#: PDF writer on a full disk: an AttributeError on its half-made stream, or a zlib error)
+_CLEAN_UP_ERRORS = (AttributeError, zlib.error)
+
+
 def _os_error(exc: BaseException) -> OSError | None:
-    """The file system's error behind ``exc``: ``exc`` itself, or one it was raised while
-    handling (matplotlib's PDF writer, on a full disk, fails again in its clean-up with an
-    AttributeError or a zlib error); None if there is none or it is already an OutputError."""
-    seen = 0
-    while exc is not None and seen < 8:
-        if isinstance(exc, OutputError):
-            return None
-        if isinstance(exc, OSError):
-            return exc
-        exc, seen = exc.__cause__ or exc.__context__, seen + 1
+    """The file system's error behind ``exc``: ``exc`` itself if it is an OSError (not already
+    an OutputError), or the OSError that one of :data:`_CLEAN_UP_ERRORS` was raised while
+    handling; None otherwise (a bug, bad input or an interrupt stays itself)."""
+    if isinstance(exc, OutputError):
+        return None
+    if isinstance(exc, OSError):
+        return exc
+    if isinstance(exc, _CLEAN_UP_ERRORS) and not exc.__suppress_context__:
+        ctx = exc.__context__
+        if isinstance(ctx, OSError) and not isinstance(ctx, OutputError):
+            return ctx
     return None
 
 
