@@ -405,22 +405,24 @@ def test_fig8_draws_the_observers_estimate_against_the_true_disturbance(sun2022_
         plotting.figure(run, "fig8", ["nftsmc", "smc"])
 
 
-@pytest.mark.parametrize("scale", [1e-16, 1e-9, 1e7])
-def test_tick_labels_of_tiny_and_huge_signals_are_distinct_and_exact(sun2022_run, scale):
+@pytest.mark.parametrize("scale, shift", [(1e-16, 0.0), (1e-9, 0.0), (1e7, 0.0), (1e-5, 1e7), (1e-9, -1e-5)])
+def test_tick_labels_of_tiny_huge_and_offset_signals_are_distinct_and_exact(sun2022_run, scale, shift):
     """An observer's estimate of a disturbance that is zero to rounding (1e-15 N: an exact model)
-    was labelled 0.000000000000 at every tick; scientific notation keeps them apart and exact."""
+    was labelled 0.000000000000 at every tick; small changes on a large offset must stay apart too.
+    Each label reads back within a thousandth of a step of its tick."""
     from dataclasses import replace
 
     from slidingmode.experiment import ScenarioRun
 
-    run = ScenarioRun(sun2022_run.scenario, {c: replace(r, gamma=r.gamma * scale, gamma_hat=r.gamma_hat * scale)
+    run = ScenarioRun(sun2022_run.scenario, {c: replace(r, gamma=r.gamma * scale + shift,
+                                                        gamma_hat=r.gamma_hat * scale + shift)
                                              for c, r in sun2022_run.results.items()})
     for row in plotting.plan(run, "fig8").cells:
         y = row[0].y
         assert len(set(y.labels)) == len(y.labels) >= 3, y.labels
         back = [float(t.replace("\u2212", "-")) for t in y.labels]
-        np.testing.assert_allclose(back, y.ticks, rtol=0, atol=1e-6 * max(map(abs, y.ticks)))
-        assert all(len(t) <= 9 for t in y.labels), y.labels
+        np.testing.assert_allclose(back, y.ticks, rtol=0, atol=1e-3 * np.diff(y.ticks).min())
+        assert all(len(t) <= 14 for t in y.labels), y.labels  # 10000000.0002: 12 digits, no offset above
 
 
 def test_a_figure_set_without_a_sliding_variable_or_an_observer_skips_figs_7_and_8(sun2022_run, tmp_path):

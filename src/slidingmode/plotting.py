@@ -270,34 +270,43 @@ def _label(run, cid: str) -> str:
 
 
 def _tick_labels(ticks: Sequence[float]) -> tuple[str, ...]:
-    """Plain labels with the decimals the ticks need (the same for all), a true minus sign, and
-    no offset or multiplier above the panel (where the titles are). Ticks below 1e-4 or from 1e6
-    in size (an observer's estimate of a disturbance that is zero to rounding, 1e-15) are in
-    scientific notation with the digits they need, 0 as 0."""
-    ticks = list(ticks)
-    scale = max([abs(v) for v in ticks] + [1e-300])
+    """Labels with the digits the ticks need (the same for all: distinct, and each within a
+    thousandth of a step of its tick), a true minus sign, and no offset or multiplier above the
+    panel (where the titles are): plain decimals, or scientific notation where that is shorter
+    (an observer's estimate of a disturbance that is zero to rounding, 1e-15 N; 2.5e6)."""
+    ticks = [float(v) for v in ticks]
+    if not ticks:
+        return ()
+    steps = [b - a for a, b in zip(ticks, ticks[1:], strict=False) if b > a]
+    tol = 1e-3 * (min(steps) if steps else max(abs(v) for v in ticks) or 1.0)
 
-    def exact(labels):
-        return all(abs(float(t.replace("\u2212", "-")) - v) <= 1e-6 * scale for t, v in zip(labels, ticks, strict=True))
+    def fits(labels):
+        return len(set(labels)) == len(labels) and all(abs(float(t) - v) <= tol for t, v in zip(labels, ticks,
+                                                                                                 strict=True))
 
-    if scale < 1e-4 or scale >= 1e6:
-        for digits in range(7):
-            labels = ["0" if v == 0.0 else f"{v:.{digits}e}".replace("e-0", "e-").replace("e+0", "e").replace("e+", "e")
-                      for v in ticks]
-            if exact(labels):
-                break
-        return tuple(t.replace("-", "\u2212") for t in labels)
-    decimals = 0
-    while decimals < 12 and any(abs(v * 10**decimals - round(v * 10**decimals)) > 1e-6 * scale * 10**decimals
-                                for v in ticks):
-        decimals += 1
-    out = []
-    for v in ticks:
-        s = f"{v:.{decimals}f}"
-        if float(s) == 0.0:
-            s = s.lstrip("-")
-        out.append(s.replace("-", "\u2212"))
-    return tuple(out)
+    def first(make):
+        for digits in range(16):
+            labels = [make(v, digits) for v in ticks]
+            if fits(labels):
+                return labels
+        return labels
+
+    def plain(v, d):
+        t = f"{v:.{d}f}"
+        return t.lstrip("-") if float(t) == 0.0 else t
+
+    def sci(v, d):
+        if v == 0.0:
+            return "0"
+        mantissa, exponent = f"{v:.{d}e}".split("e")
+        return f"{mantissa}e{int(exponent)}"
+
+    labels = first(plain)
+    if max(map(len, labels)) > 7:  # e.g. 0.00000002 or 12000000
+        other = first(sci)
+        if fits(other) and max(map(len, other)) < max(map(len, labels)):
+            labels = other
+    return tuple(t.replace("-", "\u2212") for t in labels)
 
 
 def _axis(values: Sequence[np.ndarray], nbins: int, margin: float = 0.05) -> Axis:
