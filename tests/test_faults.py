@@ -361,7 +361,9 @@ def test_output_files_follow_the_umask(tmp_path):
      "yang2011, boukattaya2018, ctc_pd, smc"),
     (["bench", "sun2022", "--repeat", "0"], 2, "repeat must be an integer >= 1, got 0"),
     (["run", "sun2022", "--out", "LONG/x"], 2, f"the output folder LONG/x: the name {'a' * 24}... is 300 bytes long; "
-                                               "this file system takes 255 here"),
+                                               "this file system takes names of up to 255 bytes"),
+    (["sweep", "sun2022", "--samples", "2", "--out", "DEEP"], 2,
+     "the output folder DEEP40...: its path is 5000 bytes long; this file system takes paths of up to 4095"),
     (["plot", "MISSING"], 2, "MISSING does not exist"),
 ])
 def test_bad_arguments_are_one_line_before_any_work(tmp_path, args, code, message):
@@ -370,9 +372,12 @@ def test_bad_arguments_are_one_line_before_any_work(tmp_path, args, code, messag
     home = tmp_path / "home"
     home.mkdir()
     (home / "notes.txt").write_text("mine")
-    names = {"{FILE}": str(f), "{HOME}": str(home), "LONG": str(tmp_path / ("a" * 300)), "MISSING": str(tmp_path / "no")}
+    deep = str(tmp_path / "d")
+    deep += "/" + "d" * (5000 - len(deep) - 1)  # 5000 bytes: longer than PATH_MAX
+    names = {"{FILE}": str(f), "{HOME}": str(home), "LONG": str(tmp_path / ("a" * 300)), "MISSING": str(tmp_path / "no"),
+             "DEEP40": deep[:40], "DEEP": deep}
     args = [a.replace("FILE", str(f)).replace("HOME", str(home)).replace("LONG", names["LONG"])
-            .replace("MISSING", names["MISSING"]) for a in args]
+            .replace("MISSING", names["MISSING"]).replace("DEEP", deep) for a in args]
     t0 = time.time()
     res = subprocess.run([*CLI, *args], capture_output=True, text=True, timeout=120, cwd=tmp_path)
     want = message

@@ -136,11 +136,12 @@ def folder_kind(entries) -> tuple[str, str] | None:
 _STAGING_CHARS = 14
 
 
-def _check_name_lengths(out: Path) -> None:
-    """Refuse a path with a name longer than the file system takes (the folder's own with the
-    characters its staging folder adds), before ``exists()`` fails on it with ENAMETOOLONG."""
-    parts = Path(os.path.abspath(out)).parts[1:]
-    probe = Path(os.path.abspath(out))
+def _check_name_lengths(out: Path, staging: bool) -> None:
+    """Refuse a path the file system cannot take (a name longer than its NAME_MAX: with
+    ``staging``, the characters the staging folder beside it adds count; a whole path longer than
+    PATH_MAX), before ``exists()`` fails on it with ENAMETOOLONG."""
+    path = Path(os.path.abspath(out))
+    probe = path
     while probe != probe.parent:
         try:
             if probe.exists():
@@ -149,15 +150,26 @@ def _check_name_lengths(out: Path) -> None:
             pass
         probe = probe.parent
     try:
-        name_max = os.pathconf(probe, "PC_NAME_MAX")
+        name_max, path_max = os.pathconf(probe, "PC_NAME_MAX"), os.pathconf(probe, "PC_PATH_MAX")
     except (AttributeError, ValueError, OSError):
-        name_max = 255
+        name_max, path_max = 255, 4096
+    if len(os.fsencode(str(path))) >= path_max - (_STAGING_CHARS if staging else 0):
+        raise ParameterError(f"the output folder {str(out)[:40]}...: its path is {len(os.fsencode(str(path)))} bytes "
+                             f"long; this file system takes paths of up to {path_max - 1}", "out",
+                             f"a path of at most {path_max - 1} bytes", str(out))
+    last = path.name
+    if staging:  # staged beside the folder a link points to
+        with contextlib.suppress(OSError):
+            last = Path(os.path.realpath(out)).name
+    parts = [*path.parts[1:-1], last]
     for k, part in enumerate(parts):
-        limit = name_max - (_STAGING_CHARS if k == len(parts) - 1 else 0)
-        if len(os.fsencode(part)) > limit:
-            raise ParameterError(f"the output folder {out}: the name {part[:24]}... is {len(os.fsencode(part))} bytes "
-                                 f"long; this file system takes {limit} here", "out", f"names of at most {limit} bytes",
-                                 str(out))
+        size = len(os.fsencode(part))
+        extra = _STAGING_CHARS if staging and k == len(parts) - 1 else 0
+        if size + extra > name_max:
+            also = f" (less the {extra} characters of the folder a run is staged in beside it)" if extra else ""
+            raise ParameterError(f"the output folder {out}: the name {part[:24]}... is {size} bytes long; this file "
+                                 f"system takes names of up to {name_max} bytes{also}", "out",
+                                 f"names of at most {name_max - extra} bytes", str(out))
 
 
 def check_out(out: str | Path, command: str = "run") -> Path:
@@ -167,7 +179,7 @@ def check_out(out: str | Path, command: str = "run") -> Path:
     (:class:`~slidingmode.errors.ParameterError`: a bad argument), and in a folder this process
     can write to (:class:`OutputError`: the environment)."""
     out = Path(out)
-    _check_name_lengths(out)
+    _check_name_lengths(out, staging=command == "run")
     if out.exists() and not out.is_dir():
         raise ParameterError(f"the output folder {out} is a file, not a folder", "out", "a folder", str(out))
     if out.is_dir():
