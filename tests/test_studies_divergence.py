@@ -106,6 +106,10 @@ def test_a_diverging_trial_scores_the_penalty_and_records_the_divergence(tmp_pat
     assert (bad.value == penalty).all()
     assert bad.diverged_signal.isin(["position", "velocity"]).all() and bad.diverged_t.between(0, sc.horizon).all()
     assert table[table.diverged_runs == 0].diverged_signal.isna().all()
+    import csv
+
+    raw = [r["diverged_index"] for r in csv.DictReader(res["paths"]["trials"].open())]
+    assert all(x in ("1", "2") for x, n in zip(raw, table.diverged_runs, strict=True) if n) and "" in raw  # 2, not 2.0
     assert res["finite"] and res["best_diverged_runs"] == 0 and res["best_value"] < penalty
     assert not res["all_diverged"] and res["paths"]["best"].is_file()  # some diverged: the best gains are a result
     study = optuna.load_study(study_name=f"{sc.name}-ctc_pd", storage=res["storage"])

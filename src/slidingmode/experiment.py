@@ -28,7 +28,8 @@ class ScenarioRun:
     """The results of a scenario's controllers, the extra runs the paper's bounds need (``theory``,
     see :func:`slidingmode.theory.theory_jobs`; empty if not made), the MuJoCo comparison
     (``engines``) and the controllers whose run diverged (``failed``: id -> the error, with its
-    time, signal and value)."""
+    time, signal and value; ``"mujoco comparison"`` for a run of :func:`mujoco_comparison` that
+    diverged, its error attributed to the compared controller)."""
 
     scenario: Scenario
     results: dict[str, SimulationResult]

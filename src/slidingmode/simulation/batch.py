@@ -235,7 +235,7 @@ def simulate_many(jobs: Sequence[Job], *, workers: int | None = None, reduce: Ca
         except Exception as exc:  # noqa: BLE001  (pickle raises several kinds)
             raise ParameterError(f"reduce must be picklable to run in the worker processes (a function defined at the "
                                  f"top of a module, not a lambda or a nested function), or pass workers=1; got "
-                                 f"{reduce!r} ({type(exc).__name__})", "reduce", "picklable", reduce) from None
+                                 f"{reduce!r} ({type(exc).__name__})", "reduce", "picklable", repr(reduce)) from None
     items = [(job, loop, reduce) for job, loop in zip(jobs, loops, strict=True)]
     if workers == 1 or len(jobs) <= 1:
         outs = _run_chunk(items)

@@ -443,7 +443,9 @@ def run_tune(sc, cid: str, trials: int, out: str | Path, storage: str | None = N
              "diverged_t": t.user_attrs.get("diverged_t", math.nan),
              "diverged_index": t.user_attrs.get("diverged_index"),
              **{f"params_{k}": v for k, v in sorted(t.params.items())}} for i, t in done]
-    write_text(paths["trials"], pd.DataFrame(rows).to_csv(index=False))
+    table = pd.DataFrame(rows)
+    table["diverged_index"] = pd.array(table["diverged_index"], dtype="Int64")  # a joint: 2, not 2.0, and empty if none
+    write_text(paths["trials"], table.to_csv(index=False))
     return {"best_value": best.value, "best_params": best.params, "best_trial": best_index, "trials": len(done),
             "samples": samples, "storage": shown, "paths": paths, "storage_retries": db_call.retries,
             "best_diverged_runs": best.user_attrs.get("diverged_runs", 0),
