@@ -61,6 +61,12 @@ class Law(ControlLaw):
     kernel = pd
     params = "k"
 """, "Law.params must be a tuple of slidingmode.Param, got 'k'"),
+    "output": ("""
+class Law(ControlLaw):
+    kernel = pd
+    output = "Torque"
+    params = (Param("k", "gain", constraint="> 0", tune=False),)
+""", "Law.output must be 'acceleration' or 'torque', got 'Torque'"),
     "check": ("""
 class Law(ControlLaw):
     kernel = pd
@@ -106,7 +112,7 @@ def test_a_broken_user_component_is_one_line_naming_it(case, tmp_path):
         run_scenario(sc, theory=False)
     msg = str(info.value)
     assert "\n" not in msg and CASES[case][1] in msg, msg
-    if case not in ("exits", "negstate", "params"):  # the class exists: the message names it
+    if case not in ("exits", "negstate", "params", "output"):  # the class exists: the message names it
         assert f"ulaw_{case}:Law" in msg, msg
 
 
@@ -135,3 +141,14 @@ def test_a_builtin_that_fails_to_compile_is_still_a_bug_with_its_traceback():
     loop = Loop.of(sc.plant, sc.nominal, spec.controller, sc.reference, spec.observer)
     exc = TypingError("Failed in nopython mode pipeline")
     assert compile_error(exc, loop) is exc
+
+
+def test_an_observer_that_misnames_its_estimate_is_refused_where_it_is_declared():
+    """``estimate = "accel"`` ran as a torque estimate, silently (the loop tests for the two names)."""
+    import slidingmode as sm
+
+    with pytest.raises(TypeError, match=r"^Obs.estimate must be 'torque' or 'acceleration', got 'accel'$"):
+        type("Obs", (sm.NDOB,), {"estimate": "accel"})
+    with pytest.raises(TypeError, match=r"^Obs.velocity must be True or False, got 'yes'$"):
+        type("Obs", (sm.NDOB,), {"velocity": "yes"})
+    assert type("Obs", (sm.NDOB,), {"estimate": "acceleration"}).estimate == "acceleration"

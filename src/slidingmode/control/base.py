@@ -124,6 +124,11 @@ class ControlLaw(_Stateful):
     has_surface: ClassVar[bool] = True
     kernel: ClassVar = None
 
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        if cls.output not in ("acceleration", "torque"):  # anything else would run as an acceleration, silently
+            raise TypeError(f"{cls.__name__}.output must be 'acceleration' or 'torque', got {cls.output!r}")
+
     def parts(self) -> list[tuple[str, Component]]:
         """The pieces the loop composes, in evaluation order: ``[("law", self)]`` for a whole law."""
         return [("law", self)]

@@ -50,6 +50,13 @@ class Observer(Component):
     output: ClassVar = None
     deriv: ClassVar = None
 
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        if cls.estimate not in ("torque", "acceleration"):  # anything else would run as a torque, silently
+            raise TypeError(f"{cls.__name__}.estimate must be 'torque' or 'acceleration', got {cls.estimate!r}")
+        if not isinstance(cls.velocity, bool):
+            raise TypeError(f"{cls.__name__}.velocity must be True or False, got {cls.velocity!r}")
+
     def n_state(self, n: int) -> int:
         return self.state_per_joint * n
 
