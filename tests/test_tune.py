@@ -194,3 +194,48 @@ def test_two_tune_processes_share_one_study_on_postgresql(tmp_path, postgres_url
     # a claim is a read then a write, so two processes can rarely both take a trial; they check
     # and the later claim yields, so (almost) every trial is evaluated once
     assert len(done) - len({t.user_attrs["index"] for t in done}) <= 1
+
+
+_LAW = '''
+import math
+from slidingmode import ControlLaw, Param, kernel
+
+
+@kernel
+def pd(t, x, g, state, out):
+    for i in range(x.q.shape[0]):
+        out.u[i] = x.qddr[i] - g.k[i] * (x.q[i] - x.qr[i]) - DAMPING * math.sqrt(g.k[i]) * (x.qd[i] - x.qdr[i])
+        out.s[i] = math.nan
+
+
+class PD(ControlLaw):
+    kernel = pd
+    has_surface = False
+    params = (Param("k", "stiffness", constraint="> 0", tune=(1.0, 100.0, "log")),)
+'''
+
+
+def test_a_study_is_not_resumed_across_an_edit_of_the_tuned_laws_code(tmp_path):
+    """Trials scored with the law as it was and as it is would be mixed in one study (and
+    best.toml could come from code that no longer exists): an edit of the law's kernel makes
+    it another study, refused as another seed is."""
+    pytest.importorskip("optuna")
+    import tomli_w
+
+    law = tmp_path / "tlaw.py"
+    law.write_text("DAMPING = 2.0\n" + _LAW)
+    d = short_sun2022_dict(0.01, ("rnftsmc",))
+    d["controllers"] = [{"id": "mine", "law": "tlaw:PD", "k": [4.0, 4.0]}]
+    d["figures"] = {"controllers": ["mine"]}
+    scenario = tmp_path / "s.toml"
+    scenario.write_text(tomli_w.dumps(d))
+    cmd = [sys.executable, "-m", "slidingmode.cli", "tune", str(scenario), "--controller", "mine", "--batch", "1",
+           "--workers", "1", "-q", "--out", str(tmp_path / "t"), "--trials"]
+    first = subprocess.run([*cmd, "1"], capture_output=True, text=True, timeout=600)
+    assert first.returncode == 0, first.stderr
+    law.write_text("DAMPING = 3.0\n" + _LAW)  # the same law, its damping edited
+    again = subprocess.run([*cmd, "2"], capture_output=True, text=True, timeout=600)
+    assert again.returncode == 2 and "was run with" in again.stderr and "scenario_and_space" in again.stderr, again.stderr
+    law.write_text("DAMPING = 2.0\n" + _LAW)  # as it was: the study continues
+    resumed = subprocess.run([*cmd, "2"], capture_output=True, text=True, timeout=600)
+    assert resumed.returncode == 0, resumed.stderr
