@@ -152,3 +152,32 @@ def test_an_observer_that_misnames_its_estimate_is_refused_where_it_is_declared(
     with pytest.raises(TypeError, match=r"^Obs.velocity must be True or False, got 'yes'$"):
         type("Obs", (sm.NDOB,), {"velocity": "yes"})
     assert type("Obs", (sm.NDOB,), {"estimate": "acceleration"}).estimate == "acceleration"
+
+
+def test_two_modules_of_one_name_in_two_folders_are_refused_not_mixed_up(tmp_path):
+    """v1/twin_law.py and v2/twin_law.py in one process: Python imports the name once, so v2's
+    scenario silently ran v1's law. The second is refused, naming both files; v1 again, or a copy
+    of it elsewhere, is fine."""
+    body = HEAD + """
+class Law(ControlLaw):
+    kernel = pd
+    params = (Param("k", "gain", constraint="> 0", tune=False),)
+"""
+    dicts = {}
+    for v in ("v1", "v2", "copy"):
+        (tmp_path / v).mkdir()
+        (tmp_path / v / "twin_law.py").write_text(body.replace("x.q[i] - x.qr[i]", "x.qr[i] - x.q[i]") if v == "v2"
+                                                  else body)
+        d = short_sun2022_dict(0.002, ("rnftsmc",))
+        d["controllers"] = [{"id": "u", "law": "twin_law:Law", "k": [1.0, 1.0]}]
+        d["figures"]["controllers"] = ["u"]
+        dicts[v] = d
+    try:
+        scenario_from_dict(dicts["v1"], folder=tmp_path / "v1")
+        with pytest.raises(ParameterError, match=r"^controllers.u.law: module 'twin_law' is already imported from "
+                                                 r".*v1/twin_law.py; the scenario's folder has another, .*v2/twin_law.py"):
+            scenario_from_dict(dicts["v2"], folder=tmp_path / "v2")
+        scenario_from_dict(dicts["v1"], folder=tmp_path / "v1")
+        scenario_from_dict(dicts["copy"], folder=tmp_path / "copy")  # the same file elsewhere: the same module
+    finally:
+        sys.modules.pop("twin_law", None)

@@ -22,6 +22,7 @@ import collections
 import difflib
 import importlib
 import math
+import os
 import re
 import sys
 from dataclasses import dataclass
@@ -689,6 +690,7 @@ def resolve_kind(family: str, name: str, path: str, base: type | None = None, er
                         f"{did_you_mean(name, reg)}", path, "a known name", name)
         return reg[name]
     module, _, qual = name.partition(":")
+    _check_one_module_of_the_name(module, search, path, name, error)
     added = [str(d) for d in search if str(d) not in sys.path]
     sys.path[:0] = added
     try:
@@ -718,6 +720,32 @@ def resolve_kind(family: str, name: str, path: str, base: type | None = None, er
     if not (isinstance(obj, type) and issubclass(obj, want)):
         raise error(f"{path}: {name!r} is not a {want.__name__} subclass", path, want.__name__, name)
     return obj
+
+
+def _check_one_module_of_the_name(module: str, search, path: str, name: str, error) -> None:
+    """Refuse a module the scenario's folder has that another file of the same name and other
+    contents, already imported in this process, would silently stand in for (v1/lawx.py and
+    v2/lawx.py compared in one run or one notebook: Python imports a name once). A copy with the
+    same contents is the same module."""
+    top = module.split(".")[0]
+    loaded = sys.modules.get(top)
+    have = getattr(loaded, "__file__", None)
+    if not have:
+        return
+    for d in search:
+        for candidate in (Path(d) / f"{top}.py", Path(d) / top / "__init__.py"):
+            if candidate.is_file() and os.path.realpath(candidate) != os.path.realpath(have) \
+                    and not _same_bytes(candidate, have):
+                raise error(f"{path}: module {top!r} is already imported from {have}; the scenario's folder has "
+                            f"another, {candidate}, which Python would not import (it imports a name once per "
+                            "process): rename one of them", path, "one module of the name", name)
+
+
+def _same_bytes(a, b) -> bool:
+    try:
+        return Path(a).read_bytes() == Path(b).read_bytes()
+    except OSError:
+        return False
 
 
 def component_from_table(base: type, t, path: str, n: int | None, error=ParameterError, search=()):
