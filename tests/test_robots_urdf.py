@@ -267,6 +267,9 @@ _ONE = ('<link name="a"/><link name="b"><inertial><mass value="1"/>'
     ("fixed", None, {"locked": ["tool_joint"]}, r"joint 'tool_joint', which is fixed"),
     ("both", None, {"locked": ["lift"], "controlled": ["lift"]}, r"joint 'lift' is both controlled and locked"),
     ("twice", None, {"controlled": ["lift", "lift"]}, r"controlled names joint 'lift' twice"),
+    ("order", None, {"controlled": ["elbow", "lift"], "locked": FINGERS},
+     r"controlled lists \['elbow', 'lift'\], but the chain runs \['lift', 'elbow'\] from the base; list them in "
+     r"that order"),
     ("limits", None, {"tip": "tool", "lock_positions": {"finger_left": 0.9}},
      r"lock_positions\['finger_left'\] = 0.9 is outside the joint's limits \[0.2, 0.8\]"),
     ("branching", None, {}, r"not a serial chain: joint 'wrist' carries 2 movable branches \(starting at "

@@ -627,7 +627,7 @@ def _build(urdf: Urdf, source, *, controlled, locked, lock_positions, tip, name)
     movable = urdf.movable
     if not movable:
         raise ParameterError(f"{path}: no movable joint (revolute, continuous or prismatic): nothing to control")
-    controlled = _as_names(path, "controlled", controlled)
+    controlled = given = _as_names(path, "controlled", controlled)  # given: as the user listed them
     locked = _as_names(path, "locked", locked) or ()
     for what, names in (("controlled", controlled or ()), ("locked", locked)):
         for j in names:
@@ -660,6 +660,9 @@ def _build(urdf: Urdf, source, *, controlled, locked, lock_positions, tip, name)
                 raise ParameterError(f"{path}: every movable joint is locked: nothing to control")
         order = _serial_order(urdf, controlled, path)
         tip = urdf.joints[order[-1]].child
+    if given is not None and list(given) != list(order):  # every per-joint value follows the chain's order
+        raise ParameterError(f"{path}: controlled lists {list(given)}, but the chain runs {list(order)} from the base; "
+                             "list them in that order (the initial state, gains and limits are per joint in it)")
     for j in order:  # a mimic joint moves with its leader: as a joint of its own the dynamics would be another arm's
         if urdf.joints[j].mimic is not None:
             raise ParameterError(f"{path}: joint {j!r} mimics joint {urdf.joints[j].mimic!r} (it is coupled to it, "
