@@ -67,6 +67,34 @@ class Law(ControlLaw):
     output = "Torque"
     params = (Param("k", "gain", constraint="> 0", tune=False),)
 """, "Law.output must be 'acceleration' or 'torque', got 'Torque'"),
+    "initstate": ("""
+class Law(ControlLaw):
+    kernel = pd
+    state_per_joint = 1
+    params = (Param("k", "gain", constraint="> 0", tune=False),)
+
+    def initial_state(self, q0, qd0, qr0, qdr0):
+        return np.ones(5)
+""", "ulaw_initstate:Law.initial_state() must return 2 numbers (its state's size), got shape (5,)"),
+    "derive": ("""
+class Law(ControlLaw):
+    kernel = pd
+    derived = ("inv",)
+    params = (Param("k", "gain", constraint="> 0", tune=False),)
+
+    def derive(self, n):
+        return {"inverse": 1.0}
+""", "ulaw_derive:Law.derive() must return a dict with inv (its derived values), got ['inverse']"),
+    "assign": ("""
+@kernel
+def assigns(t, x, g, state, out):
+    out.u = x.qddr
+
+
+class Law(ControlLaw):
+    kernel = assigns
+    params = (Param("k", "gain", constraint="> 0", tune=False),)
+""", "a kernel does not compile with numba: No definition for lowering LawOutput(array x 3).u = array"),
     "check": ("""
 class Law(ControlLaw):
     kernel = pd

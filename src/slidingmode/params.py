@@ -451,7 +451,21 @@ class Component:
             else:
                 out.extend([float(v)] * k)
         derived = self.derive(n)
-        out.extend(float(derived[name]) for name in type(self).derived)
+        want = type(self).derived
+        if want and (not isinstance(derived, dict) or any(name not in derived for name in want)):
+            got = sorted(derived) if isinstance(derived, dict) else type(derived).__name__
+            raise ParameterError(f"{kind_name(type(self))}.derive() must return a dict with {', '.join(want)} (its "
+                                 f"derived values), got {got}", "derive", "a dict of the derived values", got)
+        for name in want:
+            v = derived[name]
+            try:
+                x = float(v) if not isinstance(v, bool | str) and np.ndim(v) == 0 else None
+            except (TypeError, ValueError):
+                x = None
+            if x is None:
+                raise ParameterError(f"{kind_name(type(self))}.derive()[{name!r}] must be one number, got "
+                                     f"{_short(v)}", "derive", "a number", None)
+            out.append(x)
         return np.array(out, dtype=np.float64)
 
     def layout(self, n: int | None = None) -> list[tuple[str, int, int]]:

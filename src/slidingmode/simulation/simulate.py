@@ -258,6 +258,25 @@ def check_run(plant, nominal, controller, reference, observer, q0, qd0, horizon,
     return controller, observer, q0, qd0, horizon, nsteps, log_every, ctrl_every
 
 
+def _initial_state(component, size: int, *args) -> np.ndarray:
+    """``component.initial_state(*args)``, checked before any work: ``size`` finite numbers (its
+    state's size), one line naming the component otherwise."""
+    from slidingmode.params import kind_name
+
+    try:
+        x = np.asarray(component.initial_state(*args), dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ParameterError(f"{kind_name(type(component))}.initial_state() must return {size} numbers, and it "
+                             f"raised {type(exc).__name__}: {exc}", "initial_state", f"{size} numbers", None) from None
+    if x.shape != (size,):
+        raise ParameterError(f"{kind_name(type(component))}.initial_state() must return {size} numbers (its state's "
+                             f"size), got shape {x.shape}", "initial_state", f"{size} numbers", x.shape)
+    if not np.all(np.isfinite(x)):
+        raise ParameterError(f"{kind_name(type(component))}.initial_state() must return finite numbers, got "
+                             f"{x.tolist()}", "initial_state", "finite", x.tolist())
+    return x
+
+
 def _resolved(field: str, component, n: int):
     """``component.resolved(n)``, its error naming the argument."""
     try:
@@ -320,10 +339,10 @@ def simulate(
     nz, nc, nd, _ = loop.sizes
     NZ, NC = max(nz, 1), max(nc, 1)
     z0 = np.zeros(NZ)
-    z0[:observer.n_state(n)] = observer.initial_state(q0, qd0)
+    z0[:observer.n_state(n)] = _initial_state(observer, observer.n_state(n), q0, qd0)
     qr0, qdr0, _ = reference(t0)
     xc0 = np.zeros(NC)
-    xc0[:controller.n_state(n)] = controller.initial_state(q0, qd0, qr0, qdr0)
+    xc0[:controller.n_state(n)] = _initial_state(controller, controller.n_state(n), q0, qd0, qr0, qdr0)
     nlog = nsteps // log_every + 1 + (1 if nsteps % log_every else 0)
     t_build = time.perf_counter()
     module = compiled_loop(loop)
@@ -350,7 +369,7 @@ def simulate(
             try:
                 with loop_transforms_once(run.py_func.__qualname__):
                     run(*args[:2], 0, *args[3:])
-            except NumbaError as exc:
+            except (NumbaError, NotImplementedError) as exc:  # numba's "no definition for lowering" too
                 raise compile_error(exc, loop) from exc
             t_compile = time.perf_counter() - t_compile
         diag[:] = 0.0  # the compiling call's first stage may have counted in the law's diagnostics
