@@ -209,3 +209,23 @@ class Law(ControlLaw):
         scenario_from_dict(dicts["copy"], folder=tmp_path / "copy")  # the same file elsewhere: the same module
     finally:
         sys.modules.pop("twin_law", None)
+
+
+def test_an_observer_kernel_of_another_arity_is_named_with_the_contracts_arguments(tmp_path, monkeypatch):
+    """The loop calls an observer's deriv with (t, x, g, z, dz): the message said (t, x, g, z, z)."""
+    import slidingmode as sm
+    from slidingmode.simulation.compose import Loop, loop_source
+
+    (tmp_path / "short_obs.py").write_text("import slidingmode as sm\n\n\n@sm.kernel\ndef short_deriv(t, x, g, z):\n"
+                                           "    pass\n\n\nclass Obs(sm.NDOB):\n    deriv = short_deriv\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    try:
+        from short_obs import Obs
+
+        arm = sm.TwoLinkArm()
+        loop = Loop.of(sm.TruePlant(arm), arm, sm.NFTSMC.sun2022(), sm.Reference.sun2022(), Obs((1.0, 1.0)))
+        with pytest.raises(ParameterError, match=r"its kernel short_deriv\(t, x, g, z\) takes 4 arguments; the loop "
+                                                 r"calls it with 5: \(t, x, g, z, dz\)"):
+            loop_source(loop)
+    finally:
+        sys.modules.pop("short_obs", None)

@@ -284,7 +284,10 @@ def _contract_names(args: list[str]) -> list[str]:
     for a in args:
         head = a.split("(")[0].split("[")[0].split(".")[-1]
         names.append({"State": "state", "LawOutput": "out", "SurfaceOutput": "out", "ReachingOutput": "out",
-                      "Sliding": "sliding", "segment": "z" if "z" in a else "state", "g": "g"}.get(head, head))
+                      "Sliding": "sliding", "g": "g"}.get(head, head))
+        if head == "segment":  # a view of the observer's state (z), its derivative (dz), or a law's state
+            var = a.split("(", 1)[1].split(",")[0].strip()
+            names[-1] = var if var in ("z", "dz") else "state"
     return names
 
 
