@@ -714,3 +714,21 @@ def test_a_chains_joint_types_reach_its_plant():
     chain = load_robot("pr2_left")
     assert chain.joint_types[0] == "prismatic" and sm.TruePlant(chain).joint_types == chain.joint_types
     assert sm.TruePlant(sm.TwoLinkArm()).joint_types == ("revolute", "revolute")
+
+
+def test_plot_result_and_figure_name_a_bad_signal_joint_or_controller(sun2022_run):
+    """One ValueError line, not an IndexError or KeyError from inside matplotlib or a dict."""
+    from slidingmode import metrics
+
+    r = sun2022_run.results["nftsmc"]  # no observer: an empty z
+    with pytest.raises(ValueError, match=r"'z' is empty in this result"):
+        plotting.plot_result(r, signals=("z",))
+    with pytest.raises(ValueError, match=r"joints must be 0-based indices below 2 \(the entries of q\), got 5"):
+        plotting.plot_result(r, signals=("q",), joints=[5])
+    with pytest.raises(ValueError, match="plot_result needs at least one joint"):
+        plotting.plot_result(r, joints=[])
+    with pytest.raises(ValueError, match=r"no results for controller 'rnftmsc' \(did you mean 'rnftsmc'\?\)"):
+        plotting.figure(sun2022_run, "fig2", ["rnftmsc"])
+    with pytest.raises(ValueError, match=r"grid_hz must be a finite number > 0, got 0"):
+        metrics.chattering_index(r, grid_hz=0)
+    assert np.all(np.isfinite(metrics.chattering_index(r, grid_hz=np.float64(500.0))))

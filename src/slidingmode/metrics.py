@@ -83,6 +83,9 @@ def chattering_index(r, grid_hz: float = 1000.0) -> np.ndarray:
     The log is sampled at the grid, so the index does not depend on the integration step; NaN
     where the log cannot give that grid (a log interval that does not divide ``1/grid_hz``, or a
     run shorter than two grid points)."""
+    if isinstance(grid_hz, bool) or not isinstance(grid_hz, int | float | np.integer | np.floating) \
+            or not (np.isfinite(grid_hz) and grid_hz > 0):
+        raise ValueError(f"grid_hz must be a finite number > 0, got {grid_hz!r}")
     nan = np.full(r.n_joints, np.nan)
     if r.t.shape[0] < 2:
         return nan

@@ -245,7 +245,16 @@ class Plan:
 
 
 def _ids(run, controllers: list[str] | None) -> list[str]:
-    return list(controllers) if controllers else list(run.results)
+    """``controllers`` (default, and for an empty list: every controller of ``run``), each one
+    ``run`` has."""
+    ids = list(controllers) if controllers else list(run.results)
+    for cid in ids:
+        if cid not in run.results:
+            from slidingmode.params import did_you_mean
+
+            raise ValueError(f"no results for controller {cid!r}{did_you_mean(cid, list(run.results))}; the run has "
+                             f"{', '.join(run.results)}")
+    return ids
 
 
 def highlighted(run, ids: Sequence[str]) -> str:
@@ -919,7 +928,16 @@ def plot_result(result, signals: Sequence[str] = ("q", "e", "tau", "s"), joints:
         a = getattr(result, s, None)
         if not isinstance(a, np.ndarray) or a.ndim != 2 or a.shape[0] != result.t.shape[0]:
             raise ValueError(f"{s!r} is not a logged per-joint signal of the result")
+        if a.shape[1] == 0:
+            raise ValueError(f"{s!r} is empty in this result (its components have no such state)")
     joints = list(range(result.n_joints)) if joints is None else list(joints)
+    if not joints:
+        raise ValueError("plot_result needs at least one joint")
+    widest = min(getattr(result, s).shape[1] for s in signals)
+    bad = [j for j in joints if isinstance(j, bool) or not isinstance(j, int | np.integer) or not 0 <= j < widest]
+    if bad:
+        raise ValueError(f"joints must be 0-based indices below {widest} (the entries of {', '.join(signals)}), got "
+                         f"{bad[0]!r}")
     partner = {"q": "q_ref", "qd": "qd_ref", "qdd": "qdd_ref", "gamma_hat": "gamma"}
     if fig is None:
         fig = Figure(figsize=(2.9 * len(signals) + 0.4, 1.45 * len(joints) + 0.7), layout="constrained")

@@ -364,7 +364,11 @@ def engine_section(run) -> list[str]:
                  (f"{mj}, dt = {dtf:g} s, control at {1 / cp:g} Hz", e["mujoco_fine"])]
     what = "our MJCF of eq 47" if run.scenario.plant.model.__class__.__name__ == "TwoLinkArm" else \
         "our MJCF of the serial chain, rebuilt at the payload event"
-    out = [f"RNFTSMC + NDOB. MuJoCo steps the arm ({what}) at the same dt; friction and the disturbance "
+    try:  # the compared controller as the scenario labels it (a user's law may take the id rnftsmc)
+        label = run.scenario.controller("rnftsmc").label
+    except Exception:  # noqa: BLE001  (a run built by hand)
+        label = "RNFTSMC + NDOB"
+    out = [f"{label}. MuJoCo steps the arm ({what}) at the same dt; friction and the disturbance "
            "are applied per MuJoCo step (held inside its RK4 step, where our RK4 evaluates them at every stage), and "
            "the control is sampled because MuJoCo cannot call the controller at its inner stages.", "",
            "| run | IAE | ITAE | max abs(e) after the load step | wall s |", "|---|---|---|---|---|"]
