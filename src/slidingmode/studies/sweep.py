@@ -189,11 +189,19 @@ def _fingerprint(sc, seed: int, chunk: int) -> str:
     turns a run into rows (the metrics and this module). Chunks of another fingerprint are not
     reused."""
     from slidingmode.scenario import dump_toml
+
+    key = code_key(perturbed_jobs(sc, draw_sample(sc, seed, 0)), sys.modules[__name__])
+    return hashlib.sha256(repr((dump_toml(sc), seed, chunk, *key)).encode()).hexdigest()[:16]
+
+
+def code_key(jobs, module) -> tuple:
+    """What a study's results depend on besides its scenario and settings: the keys of the loops
+    ``jobs`` compile (they cover every kernel's source, a user's modules included) and the source
+    of the code that turns a run into numbers (the metrics and the study's ``module``)."""
     from slidingmode.simulation.compose import loop_source
 
-    loops = sorted({loop_source(lp)[0] for lp in shared_loops(perturbed_jobs(sc, draw_sample(sc, seed, 0)))})
-    code = [hashlib.sha256(Path(m.__file__).read_bytes()).hexdigest() for m in (mt, sys.modules[__name__])]
-    return hashlib.sha256(repr((dump_toml(sc), seed, chunk, loops, code)).encode()).hexdigest()[:16]
+    loops = sorted({loop_source(lp)[0] for lp in shared_loops(jobs)})
+    return loops, [hashlib.sha256(Path(m.__file__).read_bytes()).hexdigest() for m in (mt, module)]
 
 
 def sample_task(jobs: list[Job], ids: list[str], seed: int, i: int, values: dict, settings: tuple):

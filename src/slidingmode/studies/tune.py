@@ -323,17 +323,13 @@ def run_tune(sc, cid: str, trials: int, out: str | Path, storage: str | None = N
                 raise db_call.error("load the study", exc) from None
             time.sleep(0.5 * (attempt + 1))
     from slidingmode.scenario import dump_toml
-    from slidingmode.simulation.batch import shared_loops
-    from slidingmode.simulation.compose import loop_source
-    from slidingmode.studies.sweep import perturbed_jobs
+    from slidingmode.studies.sweep import code_key, perturbed_jobs
 
     space = {k: (p.name, t) for k, (p, t) in search_space(spec.controller).items()}
     # what a trial's score depends on besides the gains: the scenario, the space, the compiled
-    # loop (its key covers every kernel's source, a user's law included: an edited law is another
-    # study) and the code that scores a run
-    loops = sorted({loop_source(lp)[0] for lp in shared_loops(perturbed_jobs(replace(sc, controllers=(spec,)), {}))})
-    code = [hashlib.sha256(Path(m.__file__).read_bytes()).hexdigest() for m in (mt, sys.modules[__name__])]
-    setup = hashlib.sha256(repr((dump_toml(sc), cid, space, loops, code)).encode()).hexdigest()[:16]
+    # loop and the scoring code (an edited law is another study)
+    key = code_key(perturbed_jobs(replace(sc, controllers=(spec,)), {}), sys.modules[__name__])
+    setup = hashlib.sha256(repr((dump_toml(sc), cid, space, *key)).encode()).hexdigest()[:16]
     protocol = {"seed": seed, "batch": batch, "samples": samples, "weights": {k: w[k] for k in sorted(w)},
                 "scenario_and_space": setup}
     stored = db_call("read the study's attributes", lambda: study.user_attrs).get("protocol")
