@@ -136,19 +136,23 @@ def folder_kind(entries) -> tuple[str, str] | None:
 _STAGING_CHARS = 14
 
 
+def _nearest_existing(path: Path) -> Path:
+    """``path`` or its nearest ancestor that exists (one whose name is too long for the file
+    system, ENAMETOOLONG, does not)."""
+    while path != path.parent:
+        with contextlib.suppress(OSError):
+            if path.exists():
+                break
+        path = path.parent
+    return path
+
+
 def _check_name_lengths(out: Path, staging: bool) -> None:
     """Refuse a path the file system cannot take (a name longer than its NAME_MAX: with
     ``staging``, the characters the staging folder beside it adds count; a whole path longer than
     PATH_MAX), before ``exists()`` fails on it with ENAMETOOLONG."""
     path = Path(os.path.abspath(out))
-    probe = path
-    while probe != probe.parent:
-        try:
-            if probe.exists():
-                break
-        except OSError:  # a name too long for it (ENAMETOOLONG)
-            pass
-        probe = probe.parent
+    probe = _nearest_existing(path)
     try:
         name_max, path_max = os.pathconf(probe, "PC_NAME_MAX"), os.pathconf(probe, "PC_PATH_MAX")
     except (AttributeError, ValueError, OSError):
@@ -195,9 +199,7 @@ def check_out(out: str | Path, command: str = "run") -> Path:
             raise ParameterError(f"refusing to replace {out}: it holds files that slidingmode did not write (no "
                                  f"{MARKER}); choose a new or empty folder", "out", "a new, empty or slidingmode's "
                                  "folder", str(out))
-    probe = Path(os.path.abspath(out)).parent  # as the user wrote it (no symlinks resolved) for the message
-    while not probe.exists() and probe != probe.parent:
-        probe = probe.parent
+    probe = _nearest_existing(Path(os.path.abspath(out)).parent)  # as the user wrote it (no symlinks resolved)
     if not probe.is_dir():
         raise ParameterError(f"the output folder {out}: {probe} is not a folder", "out", "a folder", str(out))
     if not os.access(probe, os.W_OK | os.X_OK):
