@@ -201,6 +201,7 @@ def _sweep(args, fb) -> int:
 
 
 def _tune(args, fb) -> int:
+    from slidingmode.errors import JOINT_SIGNALS
     from slidingmode.studies.tune import run_tune
 
     sc = _load(args.scenario)
@@ -212,7 +213,7 @@ def _tune(args, fb) -> int:
         t = "" if first["diverged_t"] is None else f" at t = {first['diverged_t']:.6g} s"
         what, i = first["diverged_signal"], first.get("diverged_index")
         if i is not None:  # the joint, or the state's entry
-            what += f" of joint {i}" if what in ("position", "velocity", "torque") else f" {i}"
+            what += f" of joint {i}" if what in JOINT_SIGNALS else f" {i}"
         print(f"slidingmode: every trial of controller {args.controller!r} diverged ({res['trials']} of "
               f"{res['trials']}; trial {first['trial']}{t}, {what}): no best gains, no best.toml "
               f"written; the trials are in {res['paths']['trials']}", file=sys.stderr)

@@ -51,6 +51,10 @@ class ScenarioError(ParameterError):
     """A scenario file has an unknown key, a wrong type or a value that violates its constraint."""
 
 
+#: the divergence signals whose ``index`` is a joint (the others' is a state's entry)
+JOINT_SIGNALS = ("position", "velocity", "torque")
+
+
 class SimulationDivergedError(_Fields, RuntimeError):
     """The closed loop produced a non-finite value or one beyond its bound.
 
@@ -76,7 +80,7 @@ class SimulationDivergedError(_Fields, RuntimeError):
     @property
     def joint(self) -> int | None:
         """The joint (1-based) for a position, velocity or torque; else ``None``."""
-        return self.index if self.signal in ("position", "velocity", "torque") else None
+        return self.index if self.signal in JOINT_SIGNALS else None
 
     def for_controller(self, cid: str) -> SimulationDivergedError:
         """The same divergence, attributed to the scenario's controller ``cid``."""
