@@ -300,7 +300,7 @@ def test_a_read_only_folder_is_refused_before_any_work(tmp_path):
                              timeout=120)
         assert res.returncode == 1 and time.time() - t0 < 30  # refused before the runs
         assert res.stderr.strip().splitlines() == [f"slidingmode: error: the output folder {disk / 'out'}: cannot write to "
-                                                   f"{disk} (permission denied)"]
+                                                   f"{disk} (read-only file system)"]
     finally:
         _umount(disk)
 

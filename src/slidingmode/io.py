@@ -203,8 +203,18 @@ def check_out(out: str | Path, command: str = "run") -> Path:
     if not probe.is_dir():
         raise ParameterError(f"the output folder {out}: {probe} is not a folder", "out", "a folder", str(out))
     if not os.access(probe, os.W_OK | os.X_OK):
-        raise OutputError(f"the output folder {out}: cannot write to {probe} (permission denied)", str(out))
+        raise OutputError(f"the output folder {out}: cannot write to {probe} ({_why_not_writable(probe)})", str(out))
     return out
+
+
+def _why_not_writable(folder: Path) -> str:
+    """Why this process cannot write to ``folder``: its file system is mounted read-only, or the
+    folder's permissions."""
+    try:
+        readonly = bool(os.statvfs(folder).f_flag & os.ST_RDONLY)
+    except (OSError, AttributeError):  # no statvfs (or no flag) here: say what os.access saw
+        readonly = False
+    return "read-only file system" if readonly else "permission denied"
 
 
 @contextlib.contextmanager
