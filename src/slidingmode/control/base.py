@@ -29,7 +29,8 @@ tuples, never positions to remember:
   per-joint gains, floats for scalars), ``state`` a :class:`State` (``state.x`` the law's
   continuous state, ``state.dx`` where it writes the derivative; both of length ``n_state``),
   ``out`` a :class:`LawOutput` (write ``out.u``, the commanded acceleration, ``out.s``, the
-  sliding variable -- NaN for a law without one -- and, if it has any, ``out.diag``).
+  sliding variable -- NaN on entry, so a law without one leaves it -- and, if it has any,
+  ``out.diag``).
 - ``surface(t, x, g, state, out)``: ``out`` is :class:`SurfaceOutput` (write ``s``, ``phi``,
   ``diag`` and, for ``i in range(out.gs.shape[0])``, ``gs``: the array is empty when the reaching
   law does not read it, and the loop then compiles no ``G_s`` arithmetic).
@@ -69,7 +70,8 @@ Signals = collections.namedtuple("Signals", "q qd qr qdr qddr M0 h0 gamma_hat pe
 #: A component's state: ``x`` its current value, ``dx`` where it writes the derivative.
 State = collections.namedtuple("State", "x dx")
 #: What a whole law writes: ``u`` the commanded acceleration (or the torque, for
-#: ``output = "torque"``), ``s`` the sliding variable (NaN without one), ``diag`` its diagnostics.
+#: ``output = "torque"``), ``s`` the sliding variable (NaN on entry, left so by a law without
+#: one), ``diag`` its diagnostics.
 LawOutput = collections.namedtuple("LawOutput", "u s diag")
 #: What a surface writes: ``s``, ``gs`` = ds/d(edot) (1 for a velocity-type surface), ``phi`` with
 #: sdot = gs (edd + phi), ``diag``.
@@ -327,7 +329,7 @@ def evaluate(law: ControlLaw, t: float, x: Signals, xc=None, diag=None, compiled
     xc = np.zeros(law.n_state(n)) if xc is None else np.asarray(xc, dtype=float)
     dxc = np.zeros_like(xc)
     diag = np.zeros(law.n_diag(n)) if diag is None else diag
-    u, s = np.zeros(n), np.zeros(n)
+    u, s = np.zeros(n), np.full(n, np.nan)  # as in the loop: s is NaN until the law writes it
     parts = law.parts()
     if len(parts) == 1:
         k(law.kernels()["kernel"])(t, x, law.gains(n), State(xc, dxc), LawOutput(u, s, diag))

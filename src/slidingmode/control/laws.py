@@ -134,7 +134,6 @@ class ComputedTorquePD(ControlLaw):
 def zero_torque_law(t, x, g, state, out):
     for i in range(x.q.shape[0]):
         out.u[i] = 0.0
-        out.s[i] = 0.0
 
 
 class ZeroTorque(ControlLaw):

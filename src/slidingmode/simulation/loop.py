@@ -173,6 +173,8 @@ def stage(law, obs, t, ctrl, hold, measuring, v, b, sig, est, out, osig, G, gn, 
             for i in range(N):
                 b.work[i] = b.gh[i]
             matvec(b.M0, b.work, b.gh)
+        for i in range(N):  # a law that does not write its sliding variable logs none, not S = 0
+            b.s[i] = math.nan
         control_law(law, t, sig, G.laws, v.xc, v.dxc, out)
         if LAW_TORQUE[law]:
             for i in range(N):

@@ -422,6 +422,11 @@ def _diverged(t, step, index, value, n, nz, nc, options, joint_types=()) -> Simu
     where = f"{'force' if prismatic else what} of joint {i + 1}" if kind in (0, 1, 4) else f"{what} {i + 1}"
     finite = math.isfinite(value)
     reason = f"exceeded {name} = {bound:g}" if finite else "became non-finite"
+    if not finite and kind != 4 and step > 0:
+        # the check before this step passed: the state and the torque at its start were finite
+        reason += (f"; at t = {t - options.dt:.6g} s the state and the torque were finite, so a derivative in the step "
+                   "from there was not (the law's torque or the observer's output at a trial state, or the plant's "
+                   "acceleration)")
     return SimulationDivergedError(f"simulation diverged at t = {t:.6g} s: {where} {reason} (value {value!r})",
                                    t=t, step=step, signal=what, index=i + 1, value=value,
                                    bound=bound if finite else None)
