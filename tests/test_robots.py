@@ -250,3 +250,29 @@ def test_the_mujoco_comparison_runs_our_loop_with_sampled_control(sun2022):
     rows = [ln for ln in engine_section(SimpleNamespace(engines=out, results={}, scenario=early)) if ln.startswith("| our")]
     want = metrics.max_abs_error(out["analytic_sampled"], 0.1)
     assert rows[0].split("|")[4].strip() == " / ".join(f"{v:.4g}" for v in want)
+
+
+def test_the_mujoco_comparison_runs_the_controller_it_is_given(sun2022, tmp_path):
+    """``--mujoco-controller ID``: another of the scenario's controllers on MuJoCo, named by its
+    label in the report's section; an id the scenario lacks is one line before any work."""
+    import subprocess
+    import sys
+    from dataclasses import replace
+    from types import SimpleNamespace
+
+    from slidingmode import metrics
+    from slidingmode.experiment import mujoco_comparison
+    from slidingmode.report import engine_section
+
+    short = replace(sun2022, horizon=0.05)
+    out = mujoco_comparison(short, "ctc_pd")
+    assert {r.stats["controller"] for r in out.values()} == {"ctc_pd"}
+    np.testing.assert_allclose(metrics.iae(out["mujoco"]), metrics.iae(out["analytic_sampled"]), rtol=1e-2)
+    text = engine_section(SimpleNamespace(engines=out, results={}, scenario=short))
+    assert text[0].startswith("Computed-torque PD. MuJoCo steps the arm"), text[0]
+    res = subprocess.run([sys.executable, "-m", "slidingmode.cli", "run", "sun2022", "--mujoco-controller", "ctcpd",
+                          "--out", str(tmp_path / "o")], capture_output=True, text=True, timeout=120)
+    assert res.returncode == 2 and not (tmp_path / "o").exists()
+    assert res.stderr.strip().splitlines() == [
+        "slidingmode: error: --mujoco compares the controller 'ctcpd', which scenario 'sun2022' does not have (did "
+        "you mean 'ctc_pd'?); it has rnftsmc, nftsmc, nftsmc_bl, tsmc, yang2011, boukattaya2018, ctc_pd, smc"], res.stderr

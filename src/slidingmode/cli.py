@@ -67,9 +67,15 @@ def _run(args, fb, argv) -> int:
     if only:
         for cid in only:
             sc.controller(cid)
-    if args.mujoco and "rnftsmc" not in [c.id for c in sc.controllers]:  # before any work
-        raise ScenarioError(f"--mujoco compares the controller 'rnftsmc', which scenario {sc.name!r} does not have",
-                            "controller", "a controller id", "rnftsmc")
+    mujoco = args.mujoco_controller or ("rnftsmc" if args.mujoco else None)  # the controller to compare
+    ids = [c.id for c in sc.controllers]
+    if mujoco and mujoco not in ids:  # before any work
+        from slidingmode.params import did_you_mean
+
+        hint = "" if args.mujoco_controller else "; choose one with --mujoco-controller ID"
+        raise ScenarioError(f"--mujoco compares the controller {mujoco!r}, which scenario {sc.name!r} does not have"
+                            f"{did_you_mean(mujoco, ids)}; it has {', '.join(ids)}{hint}", "controller",
+                            "a controller id", mujoco)
     from slidingmode.experiment import scenario_jobs
 
     specs = sc.controllers if not only else [sc.controller(c) for c in only]
@@ -89,10 +95,10 @@ def _run(args, fb, argv) -> int:
             print(f"slidingmode: {exc}", file=sys.stderr)
         print(f"slidingmode: every run diverged: nothing written ({out} left as it was)", file=sys.stderr)
         return 1
-    if args.mujoco:
-        fb.phase("running rnftsmc with MuJoCo as the true plant")
+    if mujoco:
+        fb.phase(f"running {mujoco} with MuJoCo as the true plant")
         try:
-            run.engines = mujoco_comparison(sc)
+            run.engines = mujoco_comparison(sc, mujoco)
         except SimulationDivergedError as exc:  # the controllers' files are written all the same
             run.failed["mujoco comparison"] = exc
     fb.phase("drawing figures and writing files" if not args.no_figures else "writing files")
@@ -291,7 +297,10 @@ def parser() -> argparse.ArgumentParser:
                         help="add the [[controllers]] of a TOML fragment (e.g. the best.toml that tune writes); "
                              "one with an id of the scenario replaces that controller")
         rp.add_argument("--mujoco", action="store_true",
-                        help="also run rnftsmc with the true plant on MuJoCo and compare in the report")
+                        help="also run a controller (rnftsmc, or --mujoco-controller's) with the true plant on MuJoCo "
+                             "and compare in the report")
+        rp.add_argument("--mujoco-controller", metavar="ID", help="the controller --mujoco runs (default rnftsmc; "
+                                                                  "implies --mujoco)")
         rp.set_defaults(fn=_run)
 
     runner("reproduce", "run every controller of a scenario and write its tables, trajectories, figures and report")

@@ -84,10 +84,11 @@ def mujoco_comparison(sc: Scenario, cid: str = "rnftsmc", control_period: float 
                       refine: int | None = None) -> dict[str, SimulationResult]:
     """``cid`` with the true plant on MuJoCo and, for a like-for-like reference, on our loop, both
     with the control sampled at ``control_period`` (MuJoCo cannot run control at its inner
-    stages). Keys: ``analytic_sampled``, ``mujoco``; with ``refine`` > 1 (default: 5 when the
-    scenario's dt exceeds 1e-4 s, else none) also ``analytic_fine`` and ``mujoco_fine``, the same
-    pair at ``dt / refine``, which shows how much of the difference is the integration step
-    (MuJoCo holds friction and the disturbance over its step). A run that diverges raises its
+    stages); each result's ``stats["controller"]`` is ``cid``. Keys: ``analytic_sampled``,
+    ``mujoco``; with ``refine`` > 1 (default: 5 when the scenario's dt exceeds 1e-4 s, else none)
+    also ``analytic_fine`` and ``mujoco_fine``, the same pair at ``dt / refine``, which shows how
+    much of the difference is the integration step (MuJoCo holds friction and the disturbance
+    over its step). A run that diverges raises its
     :class:`~slidingmode.errors.SimulationDivergedError`, attributed to ``cid`` and saying which
     run of the comparison it was."""
     from dataclasses import replace
@@ -114,6 +115,8 @@ def mujoco_comparison(sc: Scenario, cid: str = "rnftsmc", control_period: float 
         out[f"analytic_{suffix}"] = attributed(f"our loop, dt = {dt:g} s", simulate, *args, **kw)
         out["mujoco" if suffix == "sampled" else "mujoco_fine"] = attributed(
             f"MuJoCo, dt = {dt:g} s", simulate_mujoco, *args, **kw)
+    for r in out.values():
+        r.stats["controller"] = cid  # which controller the report's section compares
     return out
 
 

@@ -352,7 +352,8 @@ def engine_section(run) -> list[str]:
     from slidingmode import metrics as mt
 
     e = run.engines
-    cont = run.results.get("rnftsmc")
+    cid = e["mujoco"].stats.get("controller", "rnftsmc")
+    cont = run.results.get(cid)
     rows = [("our RK4, continuous-time control (the canonical run)", cont)] if cont is not None else []
     cp = e["mujoco"].stats["control_period"]
     mj = f"MuJoCo {e['mujoco'].stats['mujoco_version']} ({e['mujoco'].stats['integrator']})"
@@ -364,10 +365,10 @@ def engine_section(run) -> list[str]:
                  (f"{mj}, dt = {dtf:g} s, control at {1 / cp:g} Hz", e["mujoco_fine"])]
     what = "our MJCF of eq 47" if run.scenario.plant.model.__class__.__name__ == "TwoLinkArm" else \
         "our MJCF of the serial chain, rebuilt at the payload event"
-    try:  # the compared controller as the scenario labels it (a user's law may take the id rnftsmc)
-        label = run.scenario.controller("rnftsmc").label
+    try:  # the compared controller as the scenario labels it
+        label = run.scenario.controller(cid).label
     except Exception:  # noqa: BLE001  (a run built by hand)
-        label = "RNFTSMC + NDOB"
+        label = cid
     out = [f"{label}. MuJoCo steps the arm ({what}) at the same dt; friction and the disturbance "
            "are applied per MuJoCo step (held inside its RK4 step, where our RK4 evaluates them at every stage), and "
            "the control is sampled because MuJoCo cannot call the controller at its inner stages.", "",
