@@ -50,6 +50,9 @@ def test_bench_json_fields():
     assert b["steps"] == 200_000 and b["sim_seconds"] == 20.0 and b["controller"] == "rnftsmc"
     assert 0 < b["seconds_min"] <= b["seconds_median"]
     assert b["realtime_factor"] == pytest.approx(20.0 / b["seconds_min"])
+    from slidingmode.bench import format_bench
+
+    assert ", 2 runs after a warm-up" in format_bench(b) and ", 1 run after a warm-up" in format_bench(b | {"repeat": 1})
 
 
 def test_shared_loop_gives_each_controller_its_own_loops_result(sun2022, sun2022_run):

@@ -224,6 +224,10 @@ def test_robot_info():
     assert info["joints"][0]["type"] == "prismatic" and info["source"] == "file"
     assert info["base_mass"] == pytest.approx(5.0) and info["total_mass"] == pytest.approx(5.7)
     assert "tool at (0, 0, 0.08) m" in format_robot_info(info)
+    assert format_robot_info(info).splitlines()[0] == "slider_arm: 5 joints, 5.7 kg moving (5 kg on the base)"
+    # a base without mass is not "0 kg on the base"; one joint is "1 joint"
+    one = info | {"base_mass": 0.0, "n_joints": 1}
+    assert format_robot_info(one).splitlines()[0] == "slider_arm: 1 joint, 5.7 kg moving"
     assert info["links"][-1]["merged"] == ["tool", "finger_left_link", "finger_right_link"]
     # limits with lower == upper (the double pendulum's 0, 0) are a placeholder: no limits
     assert [(j["lower"], j["upper"]) for j in robot_info("double_pendulum")["joints"]] == [(None, None)] * 2

@@ -44,7 +44,8 @@ def bench(sc: Scenario, controller: str | None = None, repeat: int = 10) -> dict
 
 def format_bench(b: dict) -> str:
     return (f"{b['scenario']} / {b['controller']}: {b['sim_seconds']:g} s simulated, {b['steps']} {b['method']} steps "
-            f"(dt = {b['dt']:g} s), {b['repeat']} runs after a warm-up of {b['warmup_seconds']:.2f} s"
+            f"(dt = {b['dt']:g} s), {b['repeat']} run{'s' if b['repeat'] != 1 else ''} after a warm-up of "
+            f"{b['warmup_seconds']:.2f} s"
             f"{' (compiled)' if b['warmup_compiled'] else ''}\n"
             f"  min {b['seconds_min']:.4f} s   median {b['seconds_median']:.4f} s   "
             f"{b['steps_per_second']:.3g} steps/s   {b['realtime_factor']:.1f}x real time")

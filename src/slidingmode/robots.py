@@ -906,8 +906,10 @@ def _num(v, unit=""):
 
 def format_robot_info(info: dict) -> str:
     """:func:`robot_info` as text for a terminal."""
-    lines = [f"{info['name']}: {info['n_joints']} joints, {info['total_mass']:.4g} kg moving "
-             f"({info['base_mass']:.4g} kg on the base)", f"  urdf    {info['urdf']} ({info['source']})"]
+    base = f" ({info['base_mass']:.4g} kg on the base)" if info["base_mass"] else ""  # none: say nothing
+    joints = f"{info['n_joints']} joint{'s' if info['n_joints'] != 1 else ''}"
+    lines = [f"{info['name']}: {joints}, {info['total_mass']:.4g} kg moving{base}",
+             f"  urdf    {info['urdf']} ({info['source']})"]
     w = max(len(j["name"]) for j in info["joints"])
     lines.append(f"  {'joint':<{w}}  type        axis                  lower      upper      velocity  effort    "
                  "mass (kg)  home")
