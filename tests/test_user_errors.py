@@ -119,6 +119,28 @@ class Law(ControlLaw):
     kernel = typo
     params = (Param("k", "gain", constraint="> 0", tune=False),)
 """, "a kernel does not compile with numba: Unknown attribute 'nonexistent' of type Signals(...) (ulaw_typing.py, line 16)"),
+    # numba's NameError names no line (at most the call of the helper): the line that uses the name
+    "nameerror": ("""
+@kernel
+def scale(e):
+    return e * missing_scale
+
+
+@kernel
+def named(t, x, g, state, out):
+    for i in range(x.q.shape[0]):
+        out.u[i] = -g.k[i] * scale(x.q[i] - x.qr[i])
+
+
+class Law(ControlLaw):
+    kernel = named
+    params = (Param("k", "gain", constraint="> 0", tune=False),)
+""", "NameError: name 'missing_scale' is not defined (ulaw_nameerror.py, line 15)"),
+    # the module is found; an import inside it fails: not "it must be importable from the folder"
+    "importinside": ("""
+import nonexistent_pkg_xyz
+""", "controllers.u.law: importing 'ulaw_importinside' failed at ulaw_importinside.py, line 13: "
+        "ModuleNotFoundError: No module named 'nonexistent_pkg_xyz'"),
 }
 
 
@@ -140,7 +162,7 @@ def test_a_broken_user_component_is_one_line_naming_it(case, tmp_path):
         run_scenario(sc, theory=False)
     msg = str(info.value)
     assert "\n" not in msg and CASES[case][1] in msg, msg
-    if case not in ("exits", "negstate", "params", "output"):  # the class exists: the message names it
+    if case not in ("exits", "negstate", "params", "output", "importinside"):  # the class exists: the message names it
         assert f"ulaw_{case}:Law" in msg, msg
 
 

@@ -25,6 +25,7 @@ import math
 import os
 import re
 import sys
+import traceback
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar
@@ -711,11 +712,16 @@ def resolve_kind(family: str, name: str, path: str, base: type | None = None, er
         mod = importlib.import_module(module)
         _remember_folder(mod, added)
     except ImportError as exc:
-        raise error(f"{path}: cannot import module {module!r} ({exc}); it must be importable from the scenario's "
-                    "folder or sys.path", path, "an importable module", name) from None
+        missing = getattr(exc, "name", None)
+        if isinstance(exc, ModuleNotFoundError) and missing and (module + ".").startswith(missing + "."):
+            raise error(f"{path}: cannot import module {module!r} ({exc}); it must be importable from the "
+                        "scenario's folder or sys.path", path, "an importable module", name) from None
+        # the module was found: an import inside it failed
+        raise error(f"{path}: importing {module!r} failed{_where(exc)}: {type(exc).__name__}: {exc}", path,
+                    "importable", name) from None
     except Exception as exc:  # an error inside the user's module
-        raise error(f"{path}: importing {module!r} failed: {type(exc).__name__}: {exc}", path, "importable",
-                    name) from None
+        raise error(f"{path}: importing {module!r} failed{_where(exc)}: {type(exc).__name__}: {exc}", path,
+                    "importable", name) from None
     except SystemExit as exc:  # the module calls sys.exit() when imported (a script, not a module)
         raise error(f"{path}: importing {module!r} called sys.exit({exc.code!r}); a module of components must "
                     "not run a script when imported (guard it with if __name__ == '__main__':)", path, "importable",
@@ -734,6 +740,16 @@ def resolve_kind(family: str, name: str, path: str, base: type | None = None, er
     if not (isinstance(obj, type) and issubclass(obj, want)):
         raise error(f"{path}: {name!r} is not a {want.__name__} subclass", path, want.__name__, name)
     return obj
+
+
+def _where(exc: BaseException) -> str:
+    """`` at FILE, line N``: the line of the imported module that raised ``exc`` (the outermost
+    frame below the import machinery: the module's own statement, even where the error comes from
+    deeper down), or ``""``."""
+    machinery = (__file__, importlib.__file__)
+    frames = [f for f in traceback.extract_tb(exc.__traceback__)
+              if not f.filename.startswith("<") and f.filename not in machinery]
+    return f" at {Path(frames[0].filename).name}, line {frames[0].lineno}" if frames else ""
 
 
 def _check_one_module_of_the_name(module: str, search, path: str, name: str, error) -> None:

@@ -690,7 +690,49 @@ def compile_error(exc: Exception, loop: Loop) -> Exception:
         path = str(Path(m["file"]).resolve()) if Path(m["file"]).exists() else m["file"]
         if path in files or Path(m["file"]).name in {Path(f).name for f in files}:
             where = f" ({Path(m['file']).name}, line {m['line']})"
+    name = re.search(r"NameError: name '(\w+)' is not defined", reason)
+    if name:  # numba's NameError has no location of its own (at most a call site): the first line that uses it
+        where = _line_using(name[1], [c for c in comps if not _builtin(type(c))]) or where
     who = ", ".join(sorted(users))
     return ParameterError(f"{who}: a kernel does not compile with numba: {reason}{where} (slidingmode --debug, or "
                           "SLIDINGMODE_DEBUG=1, shows numba's whole message)", "kernel", "compiles with numba", who)
+
+
+def _line_using(name: str, comps) -> str:
+    """`` (FILE, line N)``: the first line of the components' kernels whose code (not a comment
+    or a string) uses ``name``, else the first such line of their modules (a helper the kernel
+    calls), else ``""``."""
+    import io
+    import tokenize
+
+    def first_use(source: str) -> int | None:
+        try:
+            for tok in tokenize.generate_tokens(io.StringIO(source).readline):
+                if tok.type == tokenize.NAME and tok.string == name:
+                    return tok.start[0]
+        except (tokenize.TokenError, SyntaxError):
+            pass
+        return None
+
+    files = []
+    for c in comps:
+        kernels = getattr(c, "kernels", None)
+        for fn in (kernels() if callable(kernels) else {}).values():
+            try:
+                lines, start = inspect.getsourcelines(fn)
+                file = inspect.getsourcefile(fn)
+            except (OSError, TypeError):
+                continue
+            files.append(file)
+            line = first_use("".join(lines))
+            if line is not None:
+                return f" ({Path(file).name}, line {start + line - 1})"
+    for file in dict.fromkeys(files):
+        try:
+            line = first_use(Path(file).read_text())
+        except (OSError, UnicodeDecodeError):
+            continue
+        if line is not None:
+            return f" ({Path(file).name}, line {line})"
+    return ""
 
