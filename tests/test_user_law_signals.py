@@ -1,7 +1,8 @@
 """What a user's law leaves unwritten or breaks shows as such in the result: a sliding variable
 it never writes is logged as NaN (not as zeros, which read as a run on the manifold from t = 0,
-with a reaching time of 0), and a NaN that it returns only at an RK trial state, between two
-checked instants, is reported with where it can have come from."""
+with a reaching time of 0), a NaN that it returns only at an RK trial state, between two
+checked instants, is reported with where it can have come from; what its diagnostics() says
+reaches report.md."""
 
 import math
 import sys
@@ -26,6 +27,7 @@ def quiet_pd(t, x, g, state, out):
         out.u[i] = x.qddr[i] - 20.0 * (x.qd[i] - x.qdr[i]) - 100.0 * (x.q[i] - x.qr[i])
         if mid and t > g.after[i]:
             out.u[i] = math.nan
+        out.diag[i] = max(out.diag[i], abs(out.u[i]))
 
 
 class QuietPD(ControlLaw):
@@ -33,6 +35,10 @@ class QuietPD(ControlLaw):
     params = (Param("after", "time after which the law fails at trial states (s)", constraint=">= 0",
                     tune=False),)
     kernel = quiet_pd
+    diag_per_joint = 1
+
+    def diagnostics(self, diag, n):
+        return {"peak_u": diag.tolist(), "note": None}
 '''
 
 
@@ -59,6 +65,9 @@ def test_an_unwritten_sliding_variable_is_nan_and_a_nan_inside_a_step_is_named(q
     assert np.isfinite(r.q).all() and np.abs(r.e[-1]).max() < np.abs(r.e[0]).max()
     assert np.isnan(r.s).all()  # never written: no sliding variable, not S = 0
     assert math.isnan(metrics.reaching_time(r))  # was 0.0: "on the manifold from the start"
+    qr, qdr, qddr = sm.Reference.sun2022()(0.0)  # the law's u at t = 0, one of the values its peak is over
+    u0 = qddr - 20.0 * (np.array([-1.0, 1.0]) - qdr) - 100.0 * (np.array([0.8, 1.5]) - qr)
+    assert np.all(np.array(r.diagnostics["peak_u"]) >= np.abs(u0)) and np.isfinite(r.diagnostics["peak_u"]).all()
     # the law fails at the trial states after 0.02 s: the state at 0.0201 s is the first non-finite
     with pytest.raises(sm.SimulationDivergedError) as info:
         _run(quiet_pd(after=0.02))
@@ -76,3 +85,19 @@ def test_a_law_without_a_surface_logs_none():
     r = sm.simulate(sm.TruePlant(arm), arm, sm.ZeroTorque(2), sm.Reference.constant([0.0, 0.0]), q0=[0.1, -0.2],
                     qd0=[0.0, 0.0], horizon=0.01)
     assert np.isnan(r.s).all() and math.isnan(metrics.reaching_time(r))
+
+
+def test_a_users_diagnostics_reach_the_report(quiet_pd, tmp_path):
+    from slidingmode.experiment import run_scenario
+    from slidingmode.report import render
+    from slidingmode.scenario import scenario_from_dict
+    from tests.conftest import short_sun2022_dict
+
+    d = short_sun2022_dict(0.02, ("rnftsmc",))
+    d["controllers"] = [{"id": "q", "label": "quiet PD", "law": "quiet_law:QuietPD", "after": [1e9, 1e9]}]
+    d["figures"]["controllers"] = ["q"]
+    run = run_scenario(scenario_from_dict(d, folder=tmp_path), theory=False)
+    peak = run.results["q"].diagnostics["peak_u"]
+    text = render(run)
+    assert "## What the laws report (their diagnostics)" in text
+    assert f"- quiet PD: peak_u = {peak[0]:.6g} / {peak[1]:.6g}; note = -" in text.splitlines()

@@ -49,6 +49,17 @@ def _v(x) -> str:
     return " / ".join(f"{v:.4g}" for v in x)
 
 
+def _diag_text(v) -> str:
+    """A diagnostic's value as report.md shows it: per-joint lists joined by " / ", none as "-"."""
+    if isinstance(v, list | tuple | np.ndarray):
+        return " / ".join(_diag_text(x) for x in v)
+    if v is None:
+        return "-"
+    if isinstance(v, float | np.floating):
+        return f"{v:.6g}"
+    return str(v)
+
+
 def _argbest(values: dict[str, np.ndarray], joint: int, largest: bool = False) -> str | None:
     keys = list(values)
     vals = np.array([values[k][joint] for k in keys], dtype=float)
@@ -338,6 +349,12 @@ def render(run, truns: dict | None = None, command: str = "") -> str:
                          "|edot| is small too, so the singularity shows in the guard acting, not in a torque blow-up: "
                          "we report it as found. It does blow up where e crosses zero with a sizeable edot "
                          "(the tests evaluate eq 22 there).")
+    others = [s for s in sc.controllers if s not in tsmc and s.id in run.results and run.results[s.id].diagnostics]
+    if others:  # what a law's diagnostics() reports (a user's law, say), which no other section reads
+        lines += ["", "## What the laws report (their diagnostics)", ""]
+        for s in others:
+            dg = run.results[s.id].diagnostics
+            lines.append(f"- {s.label}: " + "; ".join(f"{k} = {_diag_text(v)}" for k, v in dg.items()))
     if run.engines:
         lines += ["", "## The true plant on MuJoCo", ""] + engine_section(run)
     if truns:
