@@ -133,6 +133,27 @@ def test_messages_name_the_value_that_is_wrong_by_its_dotted_path(path, value, m
     assert message in str(info.value) and "\n" not in str(info.value), str(info.value)
 
 
+@pytest.mark.parametrize("where, value, message", [
+    ("event", [0.1, 0.2], "plant.events[0].set.payload_com must have 3 entries (x, y, z in m), got 2: [0.1, 0.2]"),
+    ("event", 0.1, "plant.events[0].set.payload_com must be a list of 3 numbers (x, y, z in m), got 0.1"),
+    ("nominal", [0.0, 0.0, float("nan")], "nominal.payload_com[2] must be finite, got nan"),
+])
+def test_a_payload_com_is_a_point(where, value, message):
+    """A two-entry payload_com in an event was numpy's broadcast error, as an internal error."""
+    import tomllib
+
+    from slidingmode.scenario import dump_toml
+
+    d = tomllib.loads(dump_toml(load_scenario("panda")))
+    if where == "event":
+        d["plant"]["events"][0]["set"]["payload_com"] = value
+    else:
+        d["nominal"]["payload_com"] = value
+    with pytest.raises(ScenarioError) as info:
+        scenario_from_dict(d)
+    assert str(info.value) == message
+
+
 def test_a_joint_vector_is_flat():
     from slidingmode._validate import joint_vector
 

@@ -14,23 +14,28 @@ import numpy as np
 from slidingmode.errors import ParameterError
 
 
-def joint_vector(name: str, value, n: int | None = None) -> tuple[float, ...]:
+def joint_vector(name: str, value, n: int | None = None, per: str = "one per joint") -> tuple[float, ...]:
     """Return ``value`` as a tuple of finite floats of length ``n``.
 
-    A scalar broadcasts to ``n`` joints (``n`` must then be given).
+    A scalar broadcasts to ``n`` joints (``n`` must then be given). ``per`` says what the entries
+    are, for the messages; any other than the default (a point's ``"x, y, z"``, say) takes no
+    scalar.
     """
     if np.isscalar(value) and not isinstance(value, str | bytes):
+        if per != "one per joint":
+            raise ParameterError(f"{name} must be a list of {n} numbers ({per}), got {value!r}", name,
+                                 f"{n} numbers", value)
         if n is None:
             raise ParameterError(f"{name} must be a list with one value per joint, got {value!r}", name,
                                  "one value per joint", value)
         values = [value] * n
     elif isinstance(value, Sequence | np.ndarray) and not isinstance(value, str | bytes):
         if isinstance(value, np.ndarray) and value.ndim != 1:
-            raise ParameterError(f"{name} must be a flat list of numbers (one per joint), got an array of shape "
+            raise ParameterError(f"{name} must be a flat list of numbers ({per}), got an array of shape "
                                  f"{value.shape}", name, "a flat list", value.shape)
         values = list(value)
         if n is not None and len(values) != n:
-            raise ParameterError(f"{name} must have {n} entries (one per joint), got {len(values)}: {value!r}", name,
+            raise ParameterError(f"{name} must have {n} entries ({per}), got {len(values)}: {value!r}", name,
                                  f"{n} entries", value)
         if len(values) == 0:
             raise ParameterError(f"{name} must not be empty", name, "not empty", value)

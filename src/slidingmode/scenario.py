@@ -170,7 +170,8 @@ def _parse_robot(t: dict, path: str, folder, base_spec: dict | None):
     chain = _wrap(path, load_robot, name, **options)
     changes = {k: t[k] for k in ("inertia_scale", "payload_mass", "forward_algorithm") if k in t}
     if "payload_com" in t:
-        changes["payload_com"] = _wrap(f"{path}.payload_com", joint_vector, f"{path}.payload_com", t["payload_com"], 3)
+        changes["payload_com"] = _wrap(f"{path}.payload_com", joint_vector, f"{path}.payload_com", t["payload_com"], 3,
+                                       per="x, y, z in m")
     return (_wrap(path, chain.with_params, **changes) if changes else chain), spec
 
 

@@ -27,7 +27,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numba import njit
 
-from slidingmode._validate import nonnegative, positive
+from slidingmode._validate import joint_vector, nonnegative, positive
 from slidingmode.errors import ParameterError
 from slidingmode.kernels import compiled, kernel, scratch
 from slidingmode.linalg import forward_solve
@@ -549,6 +549,7 @@ class SerialChain:
             raise ParameterError("a SerialChain needs at least one link")
         object.__setattr__(self, "inertia_scale", positive("inertia_scale", self.inertia_scale))
         object.__setattr__(self, "payload_mass", nonnegative("payload_mass", self.payload_mass))
+        object.__setattr__(self, "payload_com", joint_vector("payload_com", self.payload_com, 3, per="x, y, z in m"))
         if self.forward_algorithm not in FORWARD:
             from slidingmode.params import did_you_mean
 
