@@ -180,6 +180,51 @@ def test_ctrl_c_at_any_moment_of_a_run_with_figures_into_an_earlier_run(warm, tm
         assert sorted(p.name for p in out.iterdir()) == files, f"at {delay:.2f} s"
 
 
+INTERRUPT_IN_ENCODE = """
+import io, signal, sys, threading, time, types
+import slidingmode.results as results
+from slidingmode.experiment import run_scenario, write_outputs
+from slidingmode.scenario import load_scenario
+
+main = threading.main_thread().ident
+
+
+class Slow(io.BytesIO):  # trajectories.nc's buffer: HDF5 calls its write holding h5py's lock
+    sent = False
+
+    def write(self, b):
+        if not Slow.sent:
+            Slow.sent = True
+            signal.pthread_kill(main, signal.SIGINT)  # Ctrl-C while the tables' thread encodes
+        time.sleep(0.05)
+        return super().write(b)
+
+
+results.io = types.SimpleNamespace(BytesIO=Slow)
+run = run_scenario(load_scenario(sys.argv[1]), theory=False)
+write_outputs(run, sys.argv[2], workers=2)
+"""
+
+
+def test_ctrl_c_while_the_trajectories_encode_ends_a_script(tmp_path):
+    """A script of the library's (no command line, so the interpreter's whole exit runs): Ctrl-C
+    while the tables' thread encodes trajectories.nc, which the figures draw beside. The thread
+    held h5py's lock in HDF5's call back into Python when the exit stopped it, and the exit, freeing
+    h5py's objects, waited for the lock for ever. It must end with KeyboardInterrupt and nothing
+    left."""
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-c", INTERRUPT_IN_ENCODE, str(_scenario(tmp_path, 0.05)), str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        _, err = proc.communicate(timeout=90)  # the run itself takes a few seconds
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.communicate()
+        pytest.fail("still running 90 s after it started")
+    assert proc.returncode != 0 and err.strip().splitlines()[-1] == "KeyboardInterrupt", err
+    assert not out.exists() and _leftovers(tmp_path) == []
+
+
 def test_ctrl_c_while_compiling_ends_at_once(tmp_path):
     """An empty cache: the loop is compiling when the signal comes."""
     env = {**os.environ, "SLIDINGMODE_CACHE_DIR": str(tmp_path / "cache")}

@@ -132,9 +132,13 @@ def write_trajectories(run, path: Path, write=None) -> None:
     ds = run_dataset(run)  # the first call imports xarray: a second or more on a busy machine
     enc = {k: dict(_ENCODING) for k in ds.data_vars}
     # encoded in memory, then written by Python: HDF5 writing straight to a disk that fills up can
-    # crash the process (a segmentation fault seen on a full tmpfs) instead of raising
+    # crash the process (a segmentation fault seen on a full tmpfs) instead of raising. The encoding
+    # is a write too: h5py holds its lock while HDF5 calls back into Python (the buffer's write), so
+    # a thread stopped there by the interpreter's exit would keep it for ever, and the exit, freeing
+    # h5py's objects, would wait for it (an interrupted run that never ended)
     buf = io.BytesIO()
-    ds.to_netcdf(buf, engine="h5netcdf", encoding=enc)
+    with write() if write is not None else contextlib.nullcontext():
+        ds.to_netcdf(buf, engine="h5netcdf", encoding=enc)
     with write() if write is not None else contextlib.nullcontext(), atomic_path(path) as tmp:
         Path(tmp).write_bytes(buf.getbuffer())
 
