@@ -87,3 +87,19 @@ def test_main_puts_the_entry_handlers_back_when_it_returns():
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert res.returncode == 0, res.stderr
     assert res.stdout.split()[-2:] == ["_end", "_end"], res.stdout
+
+
+@pytest.mark.parametrize("argv", [["run", "x"], ["-q", "run", "x"], ["--debug", "-q", "reproduce", "x"]])
+def test_an_interrupted_command_skips_the_interpreters_exit_whatever_flags_come_first(argv):
+    """After an interrupt the command exits without the interpreter's finalization, where a
+    daemon thread stopped halfway holds h5py's lock and the exit waits for it for ever: seen with
+    ``slidingmode -q run ...`` under ``timeout -s INT``, where the command was taken from
+    ``argv[1]`` ("-q") and the exit ran the whole finalization."""
+    code = ("import atexit, sys\n"
+            "import slidingmode.cli as cli\n"
+            "cli.main = lambda argv=None: 130\n"
+            "atexit.register(lambda: print('finalized'))\n"
+            f"sys.argv = ['slidingmode', *{argv!r}]\n"
+            "cli.entry()\n")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert res.returncode == 130 and "finalized" not in res.stdout, (res.stdout, res.stderr)

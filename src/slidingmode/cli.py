@@ -484,7 +484,10 @@ def entry() -> None:
         # then killed the process by the signal (status -2, no line) after a complete run
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, signal.SIG_IGN)
-    if sys.argv[1:2] and sys.argv[1] in _FREEZE_AT_EXIT:
+    # the command: the first argument that is not an option (the options before it are flags:
+    # `slidingmode -q run ...` ran the interpreter's whole exit after an interrupt, and hung there)
+    command = next((a for a in sys.argv[1:] if not a.startswith("-")), None)
+    if command in _FREEZE_AT_EXIT:
         if code in (130, 143):
             _exit_now(code)
         gc.freeze()
