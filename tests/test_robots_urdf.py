@@ -229,6 +229,13 @@ def test_robot_info():
     one = info | {"base_mass": 0.0, "n_joints": 1}
     assert format_robot_info(one).splitlines()[0] == "slider_arm: 1 joint, 5.7 kg moving"
     assert info["links"][-1]["merged"] == ["tool", "finger_left_link", "finger_right_link"]
+    # the table as docs/tutorials/robot.md shows it: each column as wide as its widest entry (a name
+    # shorter than "joint", or an axis of 22 characters, shifted the columns after it)
+    docs = (Path(__file__).resolve().parents[1] / "docs" / "tutorials" / "robot.md").read_text()
+    shown = format_robot_info(robot_info("slider_arm.urdf", base_dir=DATA, locked=FINGERS)).splitlines()
+    lines = docs.splitlines()
+    at = next(i for i, ln in enumerate(lines) if ln.startswith("  joint "))
+    assert shown[2:8] == lines[at:at + 6]
     # limits with lower == upper (the double pendulum's 0, 0) are a placeholder: no limits
     assert [(j["lower"], j["upper"]) for j in robot_info("double_pendulum")["joints"]] == [(None, None)] * 2
 
@@ -252,6 +259,10 @@ _ONE = ('<link name="a"/><link name="b"><inertial><mass value="1"/>'
      '</joint></robot>', {}, r"joint 'j' is floating: a floating base"),
     ("planar", f'<robot name="x">{_ONE}<joint name="j" type="planar"><parent link="a"/><child link="b"/>'
      '</joint></robot>', {}, r"joint 'j' is of type 'planar'; supported: revolute, continuous, prismatic and fixed"),
+    ("typo_type", f'<robot name="x">{_ONE}<joint name="j" type="revolut"><parent link="a"/><child link="b"/>'
+     '</joint></robot>', {}, r"joint 'j' is of type 'revolut' \(did you mean 'revolute'\?\); supported"),
+    ("no_type", f'<robot name="x">{_ONE}<joint name="j"><parent link="a"/><child link="b"/></joint></robot>', {},
+     r"joint 'j' has no type attribute"),
     ("nameless", f'<robot>{_ONE}<joint name="j" type="continuous"><parent link="a"/><child link="b"/>'
      '</joint></robot>', {}, r"<robot> has no name attribute"),
     ("urdfdom", f'<robot name="x">{_ONE}<joint name="j" type="continuous"><origin xyz="1 2"/><parent link="a"/>'
@@ -282,6 +293,36 @@ _ONE = ('<link name="a"/><link name="b"><inertial><mass value="1"/>'
     ("off_path", None, {"tip": "upper_arm", "controlled": ["lift", "elbow"]},
      r"controlled joint 'elbow' is not between the base and the tip link 'upper_arm'"),
     ("missing", "", {}, r"no such URDF file \(relative to "),
+    # found off the path: the first two looped for ever (memory without end), the next ones loaded
+    # with the link's mass dropped or its inertia made up
+    ("dup_joint", f'<robot name="x">{_ONE}<link name="c"/><joint name="j" type="continuous"><parent link="a"/>'
+     '<child link="b"/></joint><joint name="j" type="continuous"><parent link="b"/><child link="c"/></joint></robot>',
+     {}, r"joint 'j' is defined twice; joint names must be unique"),
+    ("self_loop", f'<robot name="x">{_ONE}<link name="c"/><joint name="j" type="continuous"><parent link="a"/>'
+     '<child link="b"/></joint><joint name="k" type="continuous"><parent link="c"/><child link="c"/></joint>'
+     '</robot>', {}, r"joint 'k' has link 'c' as both its parent and its child: a closed loop"),
+    ("island_loop", f'<robot name="x">{_ONE}<link name="c"/><link name="d"/><joint name="j" type="continuous">'
+     '<parent link="a"/><child link="b"/></joint><joint name="k" type="continuous"><parent link="c"/><child link="d"/>'
+     '</joint><joint name="m" type="continuous"><parent link="d"/><child link="c"/></joint></robot>', {},
+     r"joint '[km]' is on a closed loop of joints that the root link 'a' does not reach \(links 'c', 'd'\)"),
+    ("nan_com", '<robot name="x"><link name="a"/><link name="b"><inertial><origin xyz="0.1 nan 0"/><mass value="1"/>'
+     '<inertia ixx="1" iyy="1" izz="1" ixy="0" ixz="0" iyz="0"/></inertial></link><joint name="j" type="continuous">'
+     '<parent link="a"/><child link="b"/></joint></robot>', {},
+     r"link 'b' inertial origin xyz must be three finite numbers, got '0.1 nan 0'"),
+    ("no_mass", '<robot name="x"><link name="a"/><link name="b"><inertial><mass/><inertia ixx="1" iyy="1" izz="1" '
+     'ixy="0" ixz="0" iyz="0"/></inertial></link><joint name="j" type="continuous"><parent link="a"/><child link="b"/>'
+     '</joint></robot>', {}, r"link 'b': <inertial> needs <mass value=...>"),
+    ("inf_inertia", '<robot name="x"><link name="a"/><link name="b"><inertial><mass value="1"/><inertia ixx="1e400" '
+     'iyy="1" izz="1" ixy="0" ixz="0" iyz="0"/></inertial></link><joint name="j" type="continuous"><parent link="a"/>'
+     '<child link="b"/></joint></robot>', {}, r"link 'b' inertia ixx must be a finite number, got '1e400'"),
+    ("neg_inertia", '<robot name="x"><link name="a"/><link name="b"><inertial><mass value="1"/><inertia ixx="-0.03" '
+     'iyy="1" izz="1" ixy="0" ixz="0" iyz="0"/></inertial></link><joint name="j" type="continuous"><parent link="a"/>'
+     '<child link="b"/></joint></robot>', {},
+     r"joint 'j': the link's rotational inertia has a negative principal moment \(principal moments -0.03, 1, 1\)"),
+    ("triangle", '<robot name="x"><link name="a"/><link name="b"><inertial><mass value="1"/><inertia ixx="0.001" '
+     'iyy="0.001" izz="0.05" ixy="0" ixz="0" iyz="0"/></inertial></link><joint name="j" type="continuous">'
+     '<parent link="a"/><child link="b"/></joint></robot>', {},
+     r"joint 'j': the link's principal moments of inertia 0.001, 0.001, 0.05 break the triangle inequality"),
     ("mimic", f'<robot name="x">{_ONE}<link name="c"><inertial><mass value="1"/><inertia ixx="1" iyy="1" izz="1" '
      'ixy="0" ixz="0" iyz="0"/></inertial></link><joint name="j" type="continuous"><parent link="a"/><child link="b"/>'
      '</joint><joint name="k" type="continuous"><parent link="b"/><child link="c"/><mimic joint="j" multiplier="2"/>'

@@ -62,6 +62,7 @@ import copy
 import difflib
 import math
 import os
+import re
 import tempfile
 import textwrap
 import xml.etree.ElementTree as ET
@@ -327,9 +328,12 @@ def _float(path, where, text, default=None):
     if text is None:
         return default
     try:
-        return float(text)
+        v = float(text)
     except ValueError:
         raise ParameterError(f"{path}: {where} is not a number: {text!r}") from None
+    if not math.isfinite(v):  # float() takes "nan", "inf" and 1e400
+        raise ParameterError(f"{path}: {where} must be a finite number, got {text!r}")
+    return v
 
 
 def _vector(path, where, text, default):
@@ -340,8 +344,8 @@ def _vector(path, where, text, default):
         v = tuple(float(x) for x in parts)
     except ValueError:
         v = ()
-    if len(v) != 3:
-        raise ParameterError(f"{path}: {where} must be three numbers, got {text!r}")
+    if len(v) != 3 or not all(math.isfinite(x) for x in v):
+        raise ParameterError(f"{path}: {where} must be three finite numbers, got {text!r}")
     return v
 
 
@@ -382,18 +386,29 @@ def read_urdf(path, base_dir=None) -> Urdf:
         name = el.get("name")
         if not name:
             raise ParameterError(f"{p}: a <link> without a name")
+        if name in links:
+            raise ParameterError(f"{p}: link {name!r} is defined twice; link names must be unique")
         mass = el.find("inertial/mass")
+        inertial = el.find("inertial")
+        # the URDF parser Pinocchio uses drops an <inertial> it cannot read with a message and no
+        # error (the link then weighs nothing): everything in one is checked here
+        if inertial is not None and (mass is None or mass.get("value") is None):
+            raise ParameterError(f"{p}: link {name!r}: <inertial> needs <mass value=...>")
         links[name] = _float(p, f"link {name!r} mass", mass.get("value") if mass is not None else None, 0.0)
-        if not (math.isfinite(links[name]) and links[name] >= 0.0):
+        if not links[name] >= 0.0:
             raise ParameterError(f"{p}: link {name!r} has mass {links[name]}; a mass must be finite and >= 0")
         inertia = el.find("inertial/inertia")
-        if el.find("inertial") is not None:
+        if inertial is not None:
             missing = [k for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz") if inertia is None or inertia.get(k) is None]
             if missing:
                 raise ParameterError(f"{p}: link {name!r}: <inertial> needs <inertia> with ixx, ixy, ixz, iyy, iyz "
                                      f"and izz (missing {', '.join(missing)})")
             for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz"):
                 _float(p, f"link {name!r} inertia {k}", inertia.get(k))
+            origin = inertial.find("origin")
+            if origin is not None:
+                for k in ("xyz", "rpy"):
+                    _vector(p, f"link {name!r} inertial origin {k}", origin.get(k), None)
     if not links:
         raise ParameterError(f"{p}: the URDF has no links")
     joints, parent_joint = {}, {}
@@ -401,6 +416,8 @@ def read_urdf(path, base_dir=None) -> Urdf:
         name, kind = el.get("name"), el.get("type")
         if not name:
             raise ParameterError(f"{p}: a <joint> without a name")
+        if name in joints:
+            raise ParameterError(f"{p}: joint {name!r} is defined twice; joint names must be unique")
         par, chi = el.find("parent"), el.find("child")
         if par is None or chi is None or not par.get("link") or not chi.get("link"):
             raise ParameterError(f"{p}: joint {name!r} needs <parent link=...> and <child link=...>")
@@ -411,9 +428,17 @@ def read_urdf(path, base_dir=None) -> Urdf:
         if kind == "floating":
             raise ParameterError(f"{p}: joint {name!r} is floating: a floating base is not a manipulator "
                                  "(only fixed-base arms are supported)")
+        if kind is None:
+            raise ParameterError(f"{p}: joint {name!r} has no type attribute (revolute, continuous, prismatic or "
+                                 "fixed)")
         if kind not in (*MOVABLE, "fixed"):
-            raise ParameterError(f"{p}: joint {name!r} is of type {kind!r}; supported: revolute, continuous, "
-                                 "prismatic and fixed (lock it by making it fixed)")
+            from slidingmode.params import did_you_mean
+
+            raise ParameterError(f"{p}: joint {name!r} is of type {kind!r}{did_you_mean(kind, (*MOVABLE, 'fixed'))}; "
+                                 "supported: revolute, continuous, prismatic and fixed (lock it by making it fixed)")
+        if parent == child:
+            raise ParameterError(f"{p}: joint {name!r} has link {child!r} as both its parent and its child: a "
+                                 "closed loop, not a tree")
         if child in parent_joint:
             raise ParameterError(f"{p}: link {child!r} is the child of two joints ({parent_joint[child]!r} and "
                                  f"{name!r}): a closed loop, not a tree")
@@ -447,6 +472,19 @@ def read_urdf(path, base_dir=None) -> Urdf:
     if len(roots) != 1:
         raise ParameterError(f"{p}: the links form {len(roots)} trees (roots {', '.join(map(repr, roots[:4]))}), "
                              "not one")
+    below = {}
+    for j in joints.values():
+        below.setdefault(j.parent, []).append(j.child)
+    reached, todo = {roots[0]}, [roots[0]]
+    while todo:
+        for c in below.get(todo.pop(), ()):
+            if c not in reached:
+                reached.add(c)
+                todo.append(c)
+    apart = [name for name in links if name not in reached]  # one root, and links it does not reach: a loop
+    if apart:
+        raise ParameterError(f"{p}: joint {parent_joint[apart[0]]!r} is on a closed loop of joints that the root "
+                             f"link {roots[0]!r} does not reach (links {', '.join(map(repr, apart[:4]))}): not a tree")
     return Urdf(p, root.get("name") or p.stem, links, joints, roots[0], parent_joint, root)
 
 
@@ -512,6 +550,12 @@ def _pin_model(urdf: Urdf):
     if failure is not None:
         problem = _first_line(err["text"]) or _first_line(str(failure)) or type(failure).__name__
         raise ParameterError(f"{urdf.path}: Pinocchio cannot read the URDF: {problem}")
+    # urdfdom skips a part it cannot read with a message and goes on: an <inertial> (the link then
+    # weighs nothing) is refused; a visual or collision geometry plays no part in the dynamics
+    dropped = [ln.strip() for ln in err["text"].splitlines() if re.match(r"\s*Error.*inertia", ln, re.I)]
+    if dropped:
+        raise ParameterError(f"{urdf.path}: Pinocchio's URDF parser could not read a link's inertia: "
+                             f"{_first_line(dropped[0])}")
     return model, renamed
 
 
@@ -710,7 +754,11 @@ def _build(urdf: Urdf, source, *, controlled, locked, lock_positions, tip, name)
     names = list(model.names)[1:]
     if names != [pin_name[j] for j in order]:  # pragma: no cover - Pinocchio orders a chain from the base
         raise ParameterError(f"{path}: Pinocchio orders the chain {names}, expected {order}")
-    chain = chain_from_pinocchio(model, name or urdf.name)
+    try:
+        chain = chain_from_pinocchio(model, name or urdf.name)
+    except ParameterError as exc:  # a link's inertia that no body has (with the links merged into it)
+        raise ParameterError(f"{path}: {exc} (the moving body: the joint's link and the links fixed to it, about "
+                             "their centre of mass)") from None
     if renamed:  # the chain's joints under their URDF names
         chain = replace(chain, links=tuple(replace(lk, name=j) for lk, j in zip(chain.links, order, strict=True)))
     fid = model.getFrameId(tip, pin.FrameType.BODY)
@@ -910,14 +958,15 @@ def format_robot_info(info: dict) -> str:
     joints = f"{info['n_joints']} joint{'s' if info['n_joints'] != 1 else ''}"
     lines = [f"{info['name']}: {joints}, {info['total_mass']:.4g} kg moving{base}",
              f"  urdf    {info['urdf']} ({info['source']})"]
-    w = max(len(j["name"]) for j in info["joints"])
-    lines.append(f"  {'joint':<{w}}  type        axis                  lower      upper      velocity  effort    "
-                 "mass (kg)  home")
-    for j, lk, home in zip(info["joints"], info["links"], info["home"], strict=True):
-        unit = " m" if j["type"] == "prismatic" else ""
-        axis = "(" + ", ".join(f"{a:.3g}" for a in j["axis"]) + ")"
-        lines.append(f"  {j['name']:<{w}}  {j['type']:<10}  {axis:<20}  {_num(j['lower']):>9}  {_num(j['upper']):>9}  "
-                     f"{_num(j['velocity']):>8}  {_num(j['effort']):>8}  {lk['mass']:>9.4g}  {home:.4g}{unit}")
+    rows = [[j["name"], j["type"], "(" + ", ".join(f"{a:.3g}" for a in j["axis"]) + ")", _num(j["lower"]),
+             _num(j["upper"]), _num(j["velocity"]), _num(j["effort"]), f"{lk['mass']:.4g}",
+             f"{home:.4g}" + (" m" if j["type"] == "prismatic" else "")]
+            for j, lk, home in zip(info["joints"], info["links"], info["home"], strict=True)]
+    head = ["joint", "type", "axis", "lower", "upper", "velocity", "effort", "mass (kg)", "home"]
+    widths = [max(len(r[c]) for r in [head, *rows]) for c in range(len(head))]
+    for r in [head, *rows]:  # text columns to the left, numbers to the right, each as wide as its widest
+        cells = [v.ljust(w) if c < 3 or c == 8 else v.rjust(w) for c, (v, w) in enumerate(zip(r, widths, strict=True))]
+        lines.append(("  " + "  ".join(cells)).rstrip())
     if info["locked"]:
         locked = ", ".join(f"{lk['name']}={lk['position']:.4g}" for lk in info["locked"])
         lines += textwrap.wrap(locked, 100, initial_indent="  locked  ", subsequent_indent="          ")

@@ -462,6 +462,30 @@ def chain_forward_crba(q, cs, qd, taud, fr, p, M, h, qdd):
 FORWARD = {"aba": chain_forward, "crba": chain_forward_crba}
 
 
+def _check_inertia(joint: str, inertia) -> None:
+    """Refuse a rotational inertia (about the centre of mass) that no rigid body has: one that is
+    not symmetric, a negative principal moment, or principal moments that break the triangle
+    inequality (each at most the sum of the other two). Either makes the mass matrix wrong, and
+    the first can make it indefinite. Rounding is allowed for (a part in 1e9)."""
+    I = np.asarray(inertia, dtype=float)
+    if I.size != 9 or not np.isfinite(I).all():
+        raise ParameterError(f"joint {joint!r}: the link's inertia must be 9 finite numbers (a 3 x 3 matrix), got "
+                             f"{tuple(inertia)!r}")
+    I = I.reshape(3, 3)
+    scale = float(np.abs(I).max())
+    tol = 1e-9 * scale
+    if np.abs(I - I.T).max() > tol:
+        raise ParameterError(f"joint {joint!r}: the link's inertia is not symmetric: {tuple(I.ravel())!r}")
+    w = np.linalg.eigvalsh(I)
+    moments = ", ".join(f"{x:.6g}" for x in w)
+    if w[0] < -tol:
+        raise ParameterError(f"joint {joint!r}: the link's rotational inertia has a negative principal moment "
+                             f"(principal moments {moments}): no body has it")
+    if w[0] + w[1] < w[2] - tol:
+        raise ParameterError(f"joint {joint!r}: the link's principal moments of inertia {moments} break the triangle "
+                             f"inequality ({w[2]:.6g} > {w[0]:.6g} + {w[1]:.6g}): no body has them")
+
+
 @dataclass(frozen=True)
 class Link:
     """Joint i and its link: fixed placement in the parent frame (``rotation`` 3x3, ``translation``),
@@ -483,6 +507,7 @@ class Link:
     def __post_init__(self):
         if self.kind not in JOINT_KINDS:
             raise ParameterError(f"joint {self.name!r}: kind must be one of {sorted(JOINT_KINDS)}, got {self.kind!r}")
+        _check_inertia(self.name, self.inertia)
 
     @property
     def prismatic(self) -> bool:
