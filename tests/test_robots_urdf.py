@@ -263,6 +263,9 @@ _ONE = ('<link name="a"/><link name="b"><inertial><mass value="1"/>'
      '</joint></robot>', {}, r"joint 'j' is of type 'revolut' \(did you mean 'revolute'\?\); supported"),
     ("no_type", f'<robot name="x">{_ONE}<joint name="j"><parent link="a"/><child link="b"/></joint></robot>', {},
      r"joint 'j' has no type attribute"),
+    ("xacro", f'<robot name="x" xmlns:xacro="http://www.ros.org/wiki/xacro"><xacro:include filename="arm.xacro"/>'
+     f'{_ONE}<joint name="j" type="continuous"><parent link="a"/><child link="b"/></joint></robot>', {},
+     r"a xacro file, not a URDF \(it has <xacro:include>\): expand it first, e.g. xacro xacro.urdf > xacro_expanded.urdf"),
     ("nameless", f'<robot>{_ONE}<joint name="j" type="continuous"><parent link="a"/><child link="b"/>'
      '</joint></robot>', {}, r"<robot> has no name attribute"),
     ("urdfdom", f'<robot name="x">{_ONE}<joint name="j" type="continuous"><origin xyz="1 2"/><parent link="a"/>'

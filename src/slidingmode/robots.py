@@ -379,6 +379,12 @@ def read_urdf(path, base_dir=None) -> Urdf:
         raise ParameterError(f"{p}: cannot read the URDF file: {e.strerror or e}") from None
     if root.tag != "robot":
         raise ParameterError(f"{p}: not a URDF: the root element is <{root.tag}>, not <robot>")
+    xacro = next((el.tag.partition("}")[2] for el in root.iter() if "xacro" in el.tag.partition("}")[0]), None)
+    if xacro is not None:  # the URDF parser skips them: an <xacro:include>'s links would be silently missing
+        out = p.name.removesuffix(".xacro") if p.name.endswith(".xacro") else f"{p.stem}_expanded.urdf"
+        out = out if out.endswith(".urdf") else f"{out}.urdf"
+        raise ParameterError(f"{p}: a xacro file, not a URDF (it has <xacro:{xacro}>): expand it first, e.g. "
+                             f"xacro {p.name} > {out}")
     if not root.get("name"):
         raise ParameterError(f"{p}: <robot> has no name attribute (the URDF parser Pinocchio uses requires one)")
     links = {}
