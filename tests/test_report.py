@@ -337,3 +337,21 @@ def test_a_reaching_time_bound_is_judged_within_the_log_resolution():
     assert _reaching_verdict(0.1, 0.1, 0.1) == "holds"
     assert _reaching_verdict(0.3, 0.15, 0.1) == "does not hold"
     assert _reaching_verdict(0.0101, 0.01, 0.001) == "cannot be decided at the log resolution of 1 ms"
+
+
+def test_the_report_says_how_the_runs_were_simulated(sun2022):
+    """A sampled run's report did not say that its control was sampled, delayed, noisy or
+    saturated: the sentence under the title says so (units per joint)."""
+    from dataclasses import replace
+
+    from slidingmode.report import simulation_text
+
+    assert simulation_text(sun2022) == ("Simulated over 20 s with RK4 at dt = 0.0001 s, control at every integration "
+                                        "stage (continuous-time), logged every 0.001 s.")
+    opts = replace(sun2022.options, control_period=2e-3, delay=True, q_quantum=1e-5, q_noise=(1e-4, 2e-4), seed=7,
+                   velocity_filter=5e-3, torque_limit=(20.0, 5.0), method="euler", log_interval=2e-3)
+    assert simulation_text(replace(sun2022, options=opts, horizon=1.0)) == (
+        "Simulated over 1 s with forward Euler at dt = 0.0001 s, control sampled every 0.002 s (zero-order hold; the "
+        "torque applied one sample late, encoder resolution 1e-05 rad, noise on q of sd 0.0001 / 0.0002 rad (seed 7), "
+        "velocity from the measured angles through a 0.005 s filter), torques saturated at 20 / 5 N m, logged every "
+        "0.002 s.")

@@ -262,6 +262,38 @@ def paper_compared(sc) -> dict[str, bool]:
     return {spec.id: _paper_columns(sc, kind, diffs, spec) for spec in sc.controllers}
 
 
+def simulation_text(sc) -> str:
+    """How the scenario's runs were simulated, in one sentence: horizon, integrator, step, the
+    control (continuous, or sampled with the sensor model and the delay), saturation, log."""
+    o = sc.options
+    jt = sc.plant.joint_types
+
+    def per_joint(v, unit):
+        u = units_text(unit, jt)
+        return (_diag_text(list(v)) if isinstance(v, tuple | list) else f"{v:g}") + (f" ({u})" if ";" in u else f" {u}")
+
+    method = {"rk4": "RK4", "euler": "forward Euler"}.get(o.method, o.method)
+    parts = [f"Simulated over {sc.horizon:g} s with {method} at dt = {o.dt:g} s"]
+    if o.control_period is None:
+        parts.append("control at every integration stage (continuous-time)")
+    else:
+        sensed = []
+        if o.delay:
+            sensed.append("the torque applied one sample late")
+        if any(np.atleast_1d(o.q_quantum)):
+            sensed.append(f"encoder resolution {per_joint(o.q_quantum, 'rad')}")
+        if any(np.atleast_1d(o.q_noise)):
+            sensed.append(f"noise on q of sd {per_joint(o.q_noise, 'rad')} (seed {o.seed})")
+        if o.velocity_filter is not None:
+            sensed.append(f"velocity from the measured angles through a {o.velocity_filter:g} s filter")
+        parts.append(f"control sampled every {o.control_period:g} s (zero-order hold"
+                     + ("; " + ", ".join(sensed) if sensed else "") + ")")
+    if o.torque_limit is not None:
+        parts.append(f"torques saturated at {per_joint(o.torque_limit, 'N m')}")
+    parts.append(f"logged every {o.log_interval:g} s")
+    return ", ".join(parts) + "."
+
+
 def render(run, truns: dict | None = None, command: str = "") -> str:
     """The whole report as Markdown."""
     sc = run.scenario
@@ -281,7 +313,7 @@ def render(run, truns: dict | None = None, command: str = "") -> str:
         lines.append("This scenario is not the paper's benchmark: nothing below is compared with the paper.")
     if command:
         lines += ["", f"Made by `{command}`."]
-    lines.append("")
+    lines += ["", simulation_text(sc), ""]
     compared = paper_compared(sc)
     with_paper = any(compared.values())
     lines += ["## IAE and ITAE" + (" against Table 1 of the paper" if with_paper else ""), ""]
