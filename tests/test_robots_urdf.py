@@ -322,10 +322,6 @@ _ONE = ('<link name="a"/><link name="b"><inertial><mass value="1"/>'
      'iyy="1" izz="1" ixy="0" ixz="0" iyz="0"/></inertial></link><joint name="j" type="continuous"><parent link="a"/>'
      '<child link="b"/></joint></robot>', {},
      r"joint 'j': the link's rotational inertia has a negative principal moment \(principal moments -0.03, 1, 1\)"),
-    ("triangle", '<robot name="x"><link name="a"/><link name="b"><inertial><mass value="1"/><inertia ixx="0.001" '
-     'iyy="0.001" izz="0.05" ixy="0" ixz="0" iyz="0"/></inertial></link><joint name="j" type="continuous">'
-     '<parent link="a"/><child link="b"/></joint></robot>', {},
-     r"joint 'j': the link's principal moments of inertia 0.001, 0.001, 0.05 break the triangle inequality"),
     ("mimic", f'<robot name="x">{_ONE}<link name="c"><inertial><mass value="1"/><inertia ixx="1" iyy="1" izz="1" '
      'ixy="0" ixz="0" iyz="0"/></inertial></link><joint name="j" type="continuous"><parent link="a"/><child link="b"/>'
      '</joint><joint name="k" type="continuous"><parent link="b"/><child link="c"/><mimic joint="j" multiplier="2"/>'
@@ -343,6 +339,16 @@ def test_loader_errors_are_one_line_and_name_the_file(tmp_path, capfd, case, bod
     message = str(err.value)
     assert "\n" not in message and Path(path).name in message
     assert capfd.readouterr().err == ""  # nothing from Pinocchio or urdfdom on stderr
+
+
+def test_a_placeholder_inertia_that_no_body_has_still_loads(tmp_path):
+    """Principal moments that break the triangle inequality (0.001, 0.001, 0.05: common placeholders
+    in hand-written URDFs) leave the mass matrix positive definite: accepted, unlike a negative one."""
+    body = ('<robot name="x"><link name="a"/><link name="b"><inertial><mass value="1"/><inertia ixx="0.001" '
+            'iyy="0.001" izz="0.05" ixy="0" ixz="0" iyz="0"/></inertial></link><joint name="j" type="continuous">'
+            '<parent link="a"/><child link="b"/><axis xyz="0 0 1"/></joint></robot>')
+    chain = load_urdf(_write(tmp_path, "placeholder.urdf", body))
+    assert chain.mass_matrix([0.3])[0, 0] == pytest.approx(0.05)
 
 
 def test_unknown_robot_names_suggest_near_misses(capfd):

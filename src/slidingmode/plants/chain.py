@@ -463,10 +463,11 @@ FORWARD = {"aba": chain_forward, "crba": chain_forward_crba}
 
 
 def _check_inertia(joint: str, inertia) -> None:
-    """Refuse a rotational inertia (about the centre of mass) that no rigid body has: one that is
-    not symmetric, a negative principal moment, or principal moments that break the triangle
-    inequality (each at most the sum of the other two). Either makes the mass matrix wrong, and
-    the first can make it indefinite. Rounding is allowed for (a part in 1e9)."""
+    """Refuse a rotational inertia (about the centre of mass) that is not a symmetric matrix with
+    principal moments >= 0 (rounding allowed for: a part in 1e9): a negative one can make the mass
+    matrix indefinite, and the dynamics undefined. Moments that break the triangle inequality (a
+    body has each at most the sum of the other two) are accepted: placeholders such as
+    (0.001, 0.001, 0.01) are common in URDFs, and the mass matrix stays positive definite."""
     I = np.asarray(inertia, dtype=float)
     if I.size != 9 or not np.isfinite(I).all():
         raise ParameterError(f"joint {joint!r}: the link's inertia must be 9 finite numbers (a 3 x 3 matrix), got "
@@ -481,9 +482,6 @@ def _check_inertia(joint: str, inertia) -> None:
     if w[0] < -tol:
         raise ParameterError(f"joint {joint!r}: the link's rotational inertia has a negative principal moment "
                              f"(principal moments {moments}): no body has it")
-    if w[0] + w[1] < w[2] - tol:
-        raise ParameterError(f"joint {joint!r}: the link's principal moments of inertia {moments} break the triangle "
-                             f"inequality ({w[2]:.6g} > {w[0]:.6g} + {w[1]:.6g}): no body has them")
 
 
 @dataclass(frozen=True)
