@@ -151,7 +151,11 @@ def test_ctrl_c_at_any_moment_of_a_run_with_figures_into_an_earlier_run(warm, tm
     complete run (the earlier one, or the new one if the signal came as it was swapped in)."""
     out = tmp_path / "out"
     scenario = _scenario(tmp_path, 0.05)
-    cmd = [sys.executable, "-m", "slidingmode", "run", str(scenario), *_only(IDS[0]), "--out", str(out)]
+    # the console script, as `slidingmode run` starts it: its handling of Ctrl-C is in place before
+    # the package's imports, which the earliest moments (0.15 of a fast run: under a second) reach
+    # (`python -m slidingmode` imports the package before any code of ours runs)
+    cmd = [sys.executable, "-c", "import _slidingmode; _slidingmode.entry()", "run", str(scenario), *_only(IDS[0]),
+           "--out", str(out)]
     t0 = time.monotonic()
     first = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     took = time.monotonic() - t0
