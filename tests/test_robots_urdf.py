@@ -349,6 +349,14 @@ def test_a_placeholder_inertia_that_no_body_has_still_loads(tmp_path):
             '<parent link="a"/><child link="b"/><axis xyz="0 0 1"/></joint></robot>')
     chain = load_urdf(_write(tmp_path, "placeholder.urdf", body))
     assert chain.mass_matrix([0.3])[0, 0] == pytest.approx(0.05)
+    # an empty inertia written with rounding noise (example-robot-data's icub has -5.4e-20) is the
+    # zero it means; a moment negative beyond rounding is not
+    from slidingmode.plants.chain import Link
+
+    eye = (1, 0, 0, 0, 1, 0, 0, 0, 1)
+    Link("j", eye, (0, 0, 0), (0, 0, 1), 0.0, (0, 0, 0), (-5.42101e-20, 0, 0, 0, -5.42101e-20, 0, 0, 0, 0))
+    with pytest.raises(ParameterError, match="negative principal moment"):
+        Link("j", eye, (0, 0, 0), (0, 0, 1), 1.0, (0, 0, 0), (-0.0027, 0, 0, 0, 0.01, 0, 0, 0, 0.01))
 
 
 def test_unknown_robot_names_suggest_near_misses(capfd):

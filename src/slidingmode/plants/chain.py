@@ -464,7 +464,7 @@ FORWARD = {"aba": chain_forward, "crba": chain_forward_crba}
 
 def _check_inertia(joint: str, inertia) -> None:
     """Refuse a rotational inertia (about the centre of mass) that is not a symmetric matrix with
-    principal moments >= 0 (rounding allowed for: a part in 1e9): a negative one can make the mass
+    principal moments >= 0 (up to rounding): a negative one can make the mass
     matrix indefinite, and the dynamics undefined. Moments that break the triangle inequality (a
     body has each at most the sum of the other two) are accepted: placeholders such as
     (0.001, 0.001, 0.01) are common in URDFs, and the mass matrix stays positive definite."""
@@ -473,8 +473,9 @@ def _check_inertia(joint: str, inertia) -> None:
         raise ParameterError(f"joint {joint!r}: the link's inertia must be 9 finite numbers (a 3 x 3 matrix), got "
                              f"{tuple(inertia)!r}")
     I = I.reshape(3, 3)
-    scale = float(np.abs(I).max())
-    tol = 1e-9 * scale
+    # rounding: a part in 1e9, and at least 1e-12 kg m^2 (a gram at a millimetre is 1e-9), so that
+    # an "empty" inertia of -5e-20 (as a shipped URDF has) counts as the zero it is
+    tol = 1e-9 * float(np.abs(I).max()) + 1e-12
     if np.abs(I - I.T).max() > tol:
         raise ParameterError(f"joint {joint!r}: the link's inertia is not symmetric: {tuple(I.ravel())!r}")
     w = np.linalg.eigvalsh(I)
