@@ -136,6 +136,19 @@ class Law(ControlLaw):
     kernel = named
     params = (Param("k", "gain", constraint="> 0", tune=False),)
 """, "NameError: name 'missing_scale' is not defined (ulaw_nameerror.py, line 15)"),
+    # a gain used without its "g.": the line of the bare name, not the one before it with g.k
+    "nameattr": ("""
+@kernel
+def forgot(t, x, g, state, out):
+    for i in range(x.q.shape[0]):
+        out.s[i] = g.k[i] * (x.q[i] - x.qr[i])
+        out.u[i] = -k[i] * (x.q[i] - x.qr[i])
+
+
+class Law(ControlLaw):
+    kernel = forgot
+    params = (Param("k", "gain", constraint="> 0", tune=False),)
+""", "NameError: name 'k' is not defined (ulaw_nameattr.py, line 17)"),
     # the module is found; an import inside it fails: not "it must be importable from the folder"
     "importinside": ("""
 import nonexistent_pkg_xyz

@@ -706,10 +706,14 @@ def _line_using(name: str, comps) -> str:
     import tokenize
 
     def first_use(source: str) -> int | None:
+        prev = None
         try:
             for tok in tokenize.generate_tokens(io.StringIO(source).readline):
-                if tok.type == tokenize.NAME and tok.string == name:
+                # the name itself, not an attribute of that name (g.K where K is undefined)
+                if tok.type == tokenize.NAME and tok.string == name and not (prev is not None and prev.string == "."):
                     return tok.start[0]
+                if tok.type not in (tokenize.NL, tokenize.NEWLINE, tokenize.COMMENT, tokenize.INDENT, tokenize.DEDENT):
+                    prev = tok
         except (tokenize.TokenError, SyntaxError):
             pass
         return None
