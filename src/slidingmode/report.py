@@ -285,7 +285,8 @@ def simulation_text(sc) -> str:
         if any(np.atleast_1d(o.q_noise)):
             sensed.append(f"noise on q of sd {per_joint(o.q_noise, 'rad')} (seed {o.seed})")
         if o.velocity_filter is not None:
-            sensed.append(f"velocity from the measured angles through a {o.velocity_filter:g} s filter")
+            sensed.append(f"velocity from the measured angles through a {o.velocity_filter:g} s filter"
+                          if o.velocity_filter > 0 else "velocity from differences of the measured angles")
         parts.append(f"control sampled every {o.control_period:g} s (zero-order hold"
                      + ("; " + ", ".join(sensed) if sensed else "") + ")")
     if o.torque_limit is not None:
