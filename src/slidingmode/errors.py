@@ -82,13 +82,14 @@ class SimulationDivergedError(_Fields, RuntimeError):
         """The joint (1-based) for a position, velocity or torque; else ``None``."""
         return self.index if self.signal in JOINT_SIGNALS else None
 
-    def for_controller(self, cid: str) -> SimulationDivergedError:
-        """The same divergence, attributed to the scenario's controller ``cid``."""
-        if self.controller == cid:
+    def for_controller(self, cid: str, run: str = "") -> SimulationDivergedError:
+        """The same divergence, attributed to the scenario's controller ``cid`` (and, if given, to
+        which of its runs it was, e.g. ``"MuJoCo comparison (our loop, dt = 0.0001 s)"``)."""
+        if self.controller == cid and not run:
             return self
         fields = {k: getattr(self, k) for k in self._fields}
         fields["controller"] = cid
-        return type(self)(f"controller {cid!r}: {self}", **fields)
+        return type(self)(f"controller {cid!r}{', ' + run if run else ''}: {self}", **fields)
 
 
 class OutputError(_Fields, OSError):

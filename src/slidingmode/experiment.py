@@ -100,8 +100,7 @@ def mujoco_comparison(sc: Scenario, cid: str = "rnftsmc", control_period: float 
         try:
             return fn(*args, **kw)
         except SimulationDivergedError as exc:
-            fields = {k: getattr(exc, k) for k in exc._fields} | {"controller": cid}
-            raise type(exc)(f"controller {cid!r}, MuJoCo comparison ({what}): {exc}", **fields) from None
+            raise exc.for_controller(cid, f"MuJoCo comparison ({what})") from None
 
     spec = sc.controller(cid)
     # the run's own loop, with sampled control: not the scenario's (continuous) loop, since the
