@@ -168,10 +168,8 @@ def _parse_robot(t: dict, path: str, folder, base_spec: dict | None):
         name = spec["urdf"]
     options = {k: spec[k] for k in ("controlled", "locked", "lock_positions", "tip") if k in spec}
     chain = _wrap(path, load_robot, name, **options)
-    changes = {k: t[k] for k in ("inertia_scale", "payload_mass", "forward_algorithm") if k in t}
-    if "payload_com" in t:
-        changes["payload_com"] = _wrap(f"{path}.payload_com", joint_vector, f"{path}.payload_com", t["payload_com"], 3,
-                                       per="x, y, z in m")
+    # checked by the chain (as a payload event's are), the message prefixed with the path
+    changes = {k: t[k] for k in ("inertia_scale", "payload_mass", "payload_com", "forward_algorithm") if k in t}
     return (_wrap(path, chain.with_params, **changes) if changes else chain), spec
 
 
