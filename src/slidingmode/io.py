@@ -157,8 +157,9 @@ def _check_name_lengths(out: Path, staging: bool) -> None:
         name_max, path_max = os.pathconf(probe, "PC_NAME_MAX"), os.pathconf(probe, "PC_PATH_MAX")
     except (AttributeError, ValueError, OSError):
         name_max, path_max = 255, 4096
-    if len(os.fsencode(str(path))) >= path_max - (_STAGING_CHARS if staging else 0):
-        raise ParameterError(f"the output folder {str(out)[:40]}...: its path is {len(os.fsencode(str(path)))} bytes "
+    size = len(os.fsencode(str(path)))
+    if size >= path_max - (_STAGING_CHARS if staging else 0):
+        raise ParameterError(f"the output folder {str(out)[:40]}...: its path is {size} bytes "
                              f"long; this file system takes paths of up to {path_max - 1}", "out",
                              f"a path of at most {path_max - 1} bytes", str(out))
     last = path.name
